@@ -58,6 +58,45 @@ def test_held_ball_stays_put_and_no_fingertip_enters_it(hand):
     assert _gaps(hand, p.theta)[1] > 0.005
 
 
+def test_the_scissor_stops_where_a_fingertip_meets_the_held_ball(hand):
+    """The scissor drives fingers 2 and 3 together and belongs to neither: closing it on the
+    held ball stops it where their tips meet the surface (the ad-hoc grasp's scissor, whose
+    fingertips close_on_ball put on the surface), never pushing a tip inside."""
+    th, _ = close_on_ball(hand, C, R, -0.152)
+    start = th.copy()
+    start[3] = 0.2765  # the scissor fully open (bytes 15), the fingers at the grasp
+    assert np.all(_gaps(hand, start)[1:] > 0.04)  # fingertips 2, 3 far from the ball
+    free = KinematicPlant(hand, start, 0.1)  # without the ball the step goes to the stop
+    free.command(np.array([0.0, 0.0, 0.0, -6.0]))
+    assert free.theta[3] == pytest.approx(hand.motor_lower[3])
+    assert np.all(_gaps(hand, free.theta)[1:] < -0.003)  # tips 2, 3 would be 3.8 mm inside
+    p = KinematicPlant(hand, start, 0.1, obj=HeldBall(C, R, tol=1e-4))
+    p.command(np.array([0.0, 0.0, 0.0, -6.0]))
+    assert p.theta[3] == pytest.approx(-0.152, abs=1e-9)
+    assert np.all(_gaps(hand, p.theta) >= -1e-9) and np.all(np.abs(_gaps(hand, p.theta)) < 1e-9)
+    assert p.metrics()["regrasp"]["at"] == pytest.approx(0.1)  # finger 1 was already on it
+
+
+def test_a_scissor_on_the_held_ball_stays_and_may_open(hand):
+    th, _ = close_on_ball(hand, C, R, -0.152)
+    start = open_fingers(hand, th)
+    start[1:3] = th[1:3]  # fingers 2, 3 on the ball, finger 1 open: no regrasp
+    p = KinematicPlant(hand, start, 0.1, obj=HeldBall(C, R, tol=1e-4))
+    p.command(np.array([0.0, 0.0, 0.0, -1.0]))  # would push tips 2, 3 in: the scissor stays
+    assert p.theta[3] == -0.152 and np.all(_gaps(hand, p.theta) >= -1e-9)
+    p.command(np.array([0.0, 0.0, 0.0, 0.5]))  # opening moves the tips off the ball: free
+    assert p.theta[3] == pytest.approx(-0.152 + 0.05, abs=1e-15)
+    assert np.all(_gaps(hand, p.theta)[1:] > 0.001)
+
+
+def test_open_fingers_takes_the_configured_full_opening(hand):
+    th, _ = close_on_ball(hand, C, R, -0.152)
+    full = np.array([0.0007, 0.0007, 0.0007, 0.2765])
+    assert open_fingers(hand, th, full) == pytest.approx(full, abs=0)
+    with pytest.raises(ValueError):
+        open_fingers(hand, th, [0.0, 0.0, 0.0, 1.0])  # the scissor's range ends at 0.311 rad
+
+
 def test_regrasp_when_every_fingertip_touches_then_rigid_from_the_contacts(hand):
     th, _ = close_on_ball(hand, C, R, -0.152)
     start = open_fingers(hand, th)
@@ -105,8 +144,14 @@ def test_object_tracking_starts_open_and_regrasps_the_held_ball(tmp_path):
     p_r = built.hand.configuration(built.theta_a0).p_r[[1, 3, 4]]
     assert xid == pytest.approx(np.tile(p_r, (len(t), 1)), abs=0)  # ξ_rd: the ad-hoc grasp's
     th0 = np.array([log.column(f"theta_a_{i}")[0] for i in range(4)])
-    assert th0[:3] == pytest.approx(built.hand.motor_lower[:3])  # full opening
-    assert res.metrics["tasks"]["relative"]["initial_error"] > 50.0  # mm: far from ξ_rd
+    assert th0 == pytest.approx(cfg["object"]["open"], abs=1e-12)  # full opening, the scissor too
+    # ξ_rd − ξ_r at full opening, from the FK of the start: p23.x starts in the author's
+    # plots_obj.m axis [-120, 10] mm near its bottom (the open scissor: -114 mm), p12.y far
+    # off (his axis [-10, 90] mm fits his 82.6 mm; ours is 90.3 mm, ξ_rd p12.y being -67.9 mm)
+    p_open = built.hand.configuration(th0).p_r[[1, 3, 4]]
+    e0 = (p_r - p_open) * 1e3
+    assert e0[0] > 50 and -120 < e0[1] < -100
+    assert [log.column(f"relative_err_{i}")[0] * 1e3 for i in range(3)] == pytest.approx(e0, abs=1e-9)
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["tasks"]["object"]["truth"]["max_err_after_settle"] < 0.003
     assert np.all(np.abs(np.array(m["regrasp"]["contact_gaps_mm"])) <= 0.5)

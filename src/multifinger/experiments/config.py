@@ -248,7 +248,7 @@ OBJECT_KEYS: dict[str, Kind] = {
     "radius": number(0.0, strict=True), "center": vector(3), "scissor": number(),
     "contacts": string, "track_orientation": boolean, "mass": number(0.0, strict=True),
     "friction": number(0.0), "start": choice("grasped", "open"), "contact_tol": number(0.0, strict=True),
-    "scissor_stop": number(),
+    "scissor_stop": number(), "open": vector(),
     # objects other than the ball (experiments/force_setup.py): lengths in mm, angles in rad
     "shape": choice("sphere", "cylinder", "box"), "height": number(0.0, strict=True),
     "size": vector(3), "rpy": vector(3)}
@@ -349,7 +349,8 @@ def validate_object(d: dict, where: str = "object") -> dict:
     """[object]: the ball — radius and centre (mm), scissor (rad), contacts, track_orientation,
     mass (kg) and friction μ (MuJoCo plant); ``start``: "grasped" (the run starts on the
     ad-hoc grasp) or "open" (fingers at full opening, the ball held by the rig until the hand
-    regrasps it, 4.2.3), ``contact_tol`` (mm) the regrasp's touch tolerance, ``scissor_stop``
+    regrasps it, 4.2.3), ``open`` (rad) θ_a at that full opening (default: the fingers at
+    their lower limit, the scissor kept), ``contact_tol`` (mm) the regrasp's touch tolerance, ``scissor_stop``
     (rad) the scissor's mechanical stop in pinch mode (fingers 2 and 3 closest, 4.2.4); or a
     cylinder (radius, height) or box (size) instead of the ball, at orientation rpy
     (docs/force.md)."""

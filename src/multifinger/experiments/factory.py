@@ -69,9 +69,12 @@ class Built:
     start_references: dict[str, refs.Reference] | None = None
 
 
-def open_fingers(hand: HandModel, theta_grasp: np.ndarray) -> np.ndarray:
-    """θ_a with every finger motor at full opening (its lower limit) and the scissor kept
-    (thesis 4.2.3: "the fingers are set to full opening")."""
+def open_fingers(hand: HandModel, theta_grasp: np.ndarray, theta_open=None) -> np.ndarray:
+    """θ_a at full opening (thesis 4.2.3: "the fingers are set to full opening"):
+    ``theta_open`` if given (``[object] open``, checked against the motor range), else every
+    finger motor at its lower limit and the scissor kept."""
+    if theta_open is not None:
+        return hand.check_theta_a(np.asarray(theta_open, dtype=float)).copy()
     th = np.array(theta_grasp, dtype=float)
     fingers = list(range(hand.n_m - 1)) if hand.name == "robotiq3f" else []
     th[fingers] = hand.motor_lower[fingers]
@@ -124,7 +127,7 @@ def build_experiment(config: dict) -> Built:
     theta_open = None
     start_refs: dict[str, refs.Reference] | None = None
     if obj is not None and obj.get("start", "grasped") == "open":
-        theta_open = open_fingers(hand, theta_a0)
+        theta_open = open_fingers(hand, theta_a0, obj.get("open"))
         cfg_grasp = hand.configuration(theta_a0)
         # ξ_rd: "the initial relative positions, obtained when the object was grasped"
         start_refs = {task.name: refs.Constant(cfg_grasp.p_r[task.rows]) for task in tasks

@@ -276,6 +276,27 @@ class KinematicPlant:
         """θ after a step th0 → th1 with every fingertip kept out of the held ball: the motors
         of a finger whose tip would enter it stop where the tip meets the surface."""
         new = th1.copy()
+        own = np.concatenate(self._own) if self._own else np.zeros(0, dtype=int)
+        shared = np.setdiff1d(np.arange(self.hand.n_m), own)  # the scissor: two fingers' motor
+        if shared.size:  # first the shared motors, the fingers' own where they were
+            def tips_gap(s: float) -> np.ndarray:
+                th = th0.copy()
+                th[shared] = th0[shared] + s * (th1[shared] - th0[shared])
+                tips = self.hand.configuration(th, policy="clip").fingertip_positions
+                return np.linalg.norm(tips - ball.p_o, axis=1) - ball.radius
+
+            g0, g1 = tips_gap(0.0), tips_gap(1.0)
+            s_stop = 1.0
+            for k in np.nonzero(g1 < 0.0)[0]:
+                if g0[k] <= 0.0:  # a tip on (or in) the surface: pushed further in, the motor stays
+                    if g1[k] < g0[k]:
+                        s_stop = 0.0
+                        break
+                    continue
+                s_stop = min(s_stop, brentq(lambda s, k=k: float(tips_gap(s)[k]), 0.0, 1.0, xtol=1e-12))
+            new[shared] = th0[shared] + s_stop * (th1[shared] - th0[shared])
+            th0 = th0.copy()
+            th0[shared] = new[shared]  # the fingers' own motors then move from there
         for k, motors in enumerate(self._own):
             def gap(s: float, k: int = k, motors: np.ndarray = motors) -> float:
                 th = new.copy()
