@@ -73,7 +73,9 @@ class HeldBall:
 
     While held, the ball does not move and a fingertip cannot enter it: a motor step that
     would take fingertip k inside (‖p_k − p_o‖ < r) stops the motors that drive finger k
-    alone where the tip meets the surface (the finger stops on the object).  When every
+    alone where the tip meets the surface (the finger stops on the object), and a step of the
+    scissor, which moves fingers 2 and 3 together, stops where the first of their tips meets
+    it.  When every
     fingertip is within ``tol`` (m) of the surface the hand has regrasped it: from that step
     the ball is a :class:`GraspedObject` whose contacts are where the fingertips touched.
     """
@@ -273,8 +275,9 @@ class KinematicPlant:
         return np.clip(self.theta + step, self.lower, self.upper)
 
     def _stop_on_ball(self, ball: HeldBall, th0: np.ndarray, th1: np.ndarray) -> np.ndarray:
-        """θ after a step th0 → th1 with every fingertip kept out of the held ball: the motors
-        of a finger whose tip would enter it stop where the tip meets the surface."""
+        """θ after a step th0 → th1 with every fingertip kept out of the held ball: a shared
+        motor (the scissor) stops where the first tip it moves meets the surface, then the
+        motors of a finger whose tip would enter it stop where that tip meets the surface."""
         new = th1.copy()
         own = np.concatenate(self._own) if self._own else np.zeros(0, dtype=int)
         shared = np.setdiff1d(np.arange(self.hand.n_m), own)  # the scissor: two fingers' motor
@@ -287,7 +290,7 @@ class KinematicPlant:
 
             g0, g1 = tips_gap(0.0), tips_gap(1.0)
             s_stop = 1.0
-            for k in np.nonzero(g1 < 0.0)[0]:
+            for k in (int(i) for i in np.nonzero(g1 < 0.0)[0]):
                 if g0[k] <= 0.0:  # a tip on (or in) the surface: pushed further in, the motor stays
                     if g1[k] < g0[k]:
                         s_stop = 0.0
