@@ -164,3 +164,66 @@ def test_other_plants_start_on_the_grasp():
     assert starts_open(built, "kinematic")
     assert not starts_open(built, "mujoco") and not starts_open(built, "emulator")
     assert not starts_open(build_experiment(load_config("hvs-planar")), "kinematic")
+
+
+GRIPPER = ["plant.quantize=true", 'plant.actuator="robotiq3f-identified"', "plant.delay=0.0",
+           "plant.resync_tol=0.0"]  # the author's loop on the identified real gripper
+
+
+def test_on_the_identified_gripper_the_held_ball_stands_the_hand_off(tmp_path):
+    """Why object-tracking is not run on the identified gripper (docs/experiments.md, Known
+    deviations): finger 1 reaches the held ball while fingers 2 and 3 are far off, the
+    reference has moved away from the ball, and the hand never regrasps it in 30 s."""
+    res = run_experiment("object-tracking", tmp_path, plots=False,
+                         overrides=["duration=30.0", *GRIPPER])
+    assert res.metrics["regrasp"]["at"] is None
+    log = res.log
+    assert np.all(log.column("truth_grasped") == 0)
+    assert np.ptp(log.column("truth_ball_y")) == 0.0  # the rig kept it where it was grasped
+    assert res.metrics["tasks"]["relative"]["convergence_time"] is None
+    # the fingertips' gaps to the ball (FK of the true motor angles): finger 1 touches it
+    # (within 0.5 mm) at some step, never all three at once
+    th = np.column_stack([log.column(f"truth_theta_true_{i}") for i in range(4)])
+    hand = build_experiment(load_config("object-tracking")).hand
+    gaps = np.array([_gaps(hand, t) for t in th])
+    assert gaps.min() >= -1e-9 and np.any(gaps[:, 0] < 5e-4)
+    assert not np.any(np.all(gaps < 5e-4, axis=1))
+
+
+def test_the_identified_gripper_closes_the_formation_in_the_thesis_band_with_nothing_held(tmp_path):
+    """The thesis's ≈ 3.2 s is the real gripper's closing time: the identified model with the
+    author's loop (the scissor at its identified speed, its load zone left out: it was
+    identified on bytes 165–175 only) closes the formation from full opening onto ξ_rd inside
+    [2.4, 4.0] s when there is no ball in the way; the ideal plant needs under 1 s."""
+    import math
+
+    from multifinger.control.loop import run
+    from multifinger.experiments.config import apply_overrides
+    from multifinger.hardware.actuator import actuator_params
+
+    cfg = apply_overrides(load_config("object-tracking"), ["duration=8.0", *GRIPPER])
+    built = build_experiment(cfg)
+    act = actuator_params("robotiq3f-identified").with_motor(3, load_start=math.inf)
+    plant = KinematicPlant(built.hand, built.theta_open, built.h, quantize=True, actuator=act,
+                           resync_tol=0.0)
+    out = run(plant, built.tasks, references=built.start_references, duration=8.0, h=built.h,
+              zoh=True, progress=False, log=tmp_path / "free.csv")
+    assert out.log is not None
+    t = np.array(out.log.column("t"))
+    err = np.abs(np.column_stack([out.log.column(f"relative_err_{i}") for i in range(3)])).max(axis=1)
+    outside = np.nonzero(err > 1e-3)[0]  # the relative task's tol, 1 mm
+    converged = t[outside[-1] + 1]
+    assert 2.4 <= converged <= 4.0
+    assert err[0] > 0.1  # from 114 mm off
+
+
+def test_a_full_opening_outside_the_motor_range_is_a_config_error():
+    from multifinger.errors import ConfigError
+    from multifinger.experiments.config import apply_overrides
+
+    cfg = apply_overrides(load_config("object-tracking"), ["object.open=[0.0, 0.0, 0.0, 1.0]"])
+    with pytest.raises(ConfigError, match="object.open"):
+        build_experiment(cfg)
+    cfg = apply_overrides(load_config("object-tracking"), ["object.open=[0.0, 0.0, 0.0]"])
+    with pytest.raises(ConfigError, match="object.open"):
+        build_experiment(cfg)

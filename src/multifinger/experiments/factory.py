@@ -127,7 +127,10 @@ def build_experiment(config: dict) -> Built:
     theta_open = None
     start_refs: dict[str, refs.Reference] | None = None
     if obj is not None and obj.get("start", "grasped") == "open":
-        theta_open = open_fingers(hand, theta_a0, obj.get("open"))
+        try:
+            theta_open = open_fingers(hand, theta_a0, obj.get("open"))
+        except ValueError as exc:
+            raise ConfigError(f"object.open: {exc}") from None
         cfg_grasp = hand.configuration(theta_a0)
         # ξ_rd: "the initial relative positions, obtained when the object was grasped"
         start_refs = {task.name: refs.Constant(cfg_grasp.p_r[task.rows]) for task in tasks
