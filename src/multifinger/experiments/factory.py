@@ -69,7 +69,8 @@ class Built:
     start_references: dict[str, refs.Reference] | None = None
 
 
-def open_fingers(hand: HandModel, theta_grasp: np.ndarray, theta_open=None) -> np.ndarray:
+def open_fingers(hand: HandModel, theta_grasp: np.ndarray,
+                 theta_open: np.ndarray | list[float] | None = None) -> np.ndarray:
     """θ_a at full opening (thesis 4.2.3: "the fingers are set to full opening"):
     ``theta_open`` if given (``[object] open``, checked against the motor range), else every
     finger motor at its lower limit and the scissor kept."""
