@@ -8,7 +8,7 @@ relative error after 3.2 s and max |u| after the first sample.
 
     PYTHONPATH=src python tools/regrasp_study.py [--duration 30] [--out DIR]
 
-Eight runs of 30 s simulated, about a minute on this machine (ideal camera).
+Eight runs of 30 s simulated, about 10 s on this machine.
 """
 
 from __future__ import annotations
