@@ -43,3 +43,25 @@ def twist_fd(f, x, eps=1e-6):
         pm, Rm = f(x - d)
         cols.append(np.concatenate([(pp - pm) / (2 * eps), vee_fd(Rp, Rm, R0, eps)]))
     return np.column_stack(cols)
+
+
+def hx(s: str) -> bytes:
+    """Bytes from a hex string with spaces ("09 10 03 E8")."""
+    return bytes.fromhex(s)
+
+
+def modbus_crc(data: bytes) -> bytes:
+    """CRC-16/MODBUS computed bitwise as the Modbus serial-line spec gives it
+    (polynomial 0xA001 reflected, init 0xFFFF), low byte first."""
+    c = 0xFFFF
+    for b in data:
+        c ^= b
+        for _ in range(8):
+            c = (c >> 1) ^ 0xA001 if c & 1 else c >> 1
+    return bytes((c & 0xFF, c >> 8))
+
+
+def rtu(s: "str | bytes") -> bytes:
+    """An RTU frame: the body (hex string or bytes) followed by its CRC."""
+    body = hx(s) if isinstance(s, str) else s
+    return body + modbus_crc(body)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import serial
+from oracles import hx, modbus_crc
 
 from multifinger.hardware import registers as R
 from multifinger.hardware.driver import Robotiq3F
@@ -39,17 +40,7 @@ from multifinger.hardware.registers import Command
 pytestmark = pytest.mark.timeout(30)
 
 
-def hx(s: str) -> bytes:
-    return bytes.fromhex(s)
-
-
-def crc_oracle(data: bytes) -> bytes:
-    crc = 0xFFFF
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
-    return bytes((crc & 0xFF, crc >> 8))
+crc_oracle = modbus_crc
 
 
 ACT_REQ = hx("09 10 03 E8 00 03 06 01 00 00 00 00 00 72 E1")

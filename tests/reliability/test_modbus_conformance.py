@@ -25,6 +25,7 @@ import time
 import numpy as np
 import pytest
 import serial
+from oracles import hx, modbus_crc, rtu
 
 from multifinger.hardware.driver import Robotiq3F
 from multifinger.hardware.emulator import Emulator, TcpServer
@@ -34,23 +35,7 @@ from multifinger.plants.robotiq import open_plant
 pytestmark = pytest.mark.timeout(60)
 
 
-def hx(s: str) -> bytes:
-    return bytes.fromhex(s)
-
-
-def crc(data: bytes) -> bytes:
-    """CRC-16/MODBUS, bitwise (the spec's algorithm), low byte first."""
-    c = 0xFFFF
-    for b in data:
-        c ^= b
-        for _ in range(8):
-            c = (c >> 1) ^ 0xA001 if c & 1 else c >> 1
-    return bytes((c & 0xFF, c >> 8))
-
-
-def rtu(s: str | bytes) -> bytes:
-    body = hx(s) if isinstance(s, str) else s
-    return body + crc(body)
+crc = modbus_crc
 
 
 def mbap(tid: int, unit: int, pdu: bytes) -> bytes:

@@ -27,6 +27,7 @@ import time
 import numpy as np
 import pytest
 import serial
+from oracles import modbus_crc
 
 from multifinger.hardware.driver import Robotiq3F
 from multifinger.hardware.emulator import Emulator
@@ -40,13 +41,7 @@ KNOWN = (3, 4, 6, 16, 23)
 FAULT_CODES = {0x00, 0x05, 0x06, 0x07, 0x09, 0x0A, 0x0B, 0x0D, 0x0E, 0x0F}
 
 
-def crc(data: bytes) -> bytes:
-    c = 0xFFFF
-    for b in data:
-        c ^= b
-        for _ in range(8):
-            c = (c >> 1) ^ 0xA001 if c & 1 else c >> 1
-    return bytes((c & 0xFF, c >> 8))
+crc = modbus_crc
 
 
 def crc_ok(frame: bytes) -> bool:
