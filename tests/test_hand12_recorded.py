@@ -1,10 +1,9 @@
-"""The author's own 12-DoF run (thesis 4.2.6, tests/data/12DOF_exp.mat) as the oracle: what
+"""The author's own 12-DoF run (thesis 4.2.6, experiments/recordings/12DOF_exp.mat) as the oracle: what
 the recording decodes to, our replay of it (hand12-recorded), and the pieces the replay
 needs (the basic solver, the recorded clock, the blended reference, hand12-ellipse)."""
 
 import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,11 +14,12 @@ from multifinger.control.references import BlendIn, Ellipse, Sinusoid
 from multifinger.control.solver import basic_solve
 from multifinger.errors import PlantError
 from multifinger.experiments import recording
+from multifinger.experiments.recording import RECORDINGS_DIR
 from multifinger.experiments.runner import load_config, run_experiment
 from multifinger.grasp import Grasp
 from multifinger.plants.kinematic import KinematicPlant
 
-DATA = Path(__file__).parent / "data" / "12DOF_exp.mat"
+DATA = RECORDINGS_DIR / "12DOF_exp.mat"
 RAW = loadmat(str(DATA))  # the author's arrays, read here without our loader
 STATE = RAW["state_vec"]
 IT = int(RAW["it_ctrl"][0, 0]) - 1

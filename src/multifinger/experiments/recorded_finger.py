@@ -1,7 +1,7 @@
 """The thesis author's recorded finger-tracking run on the real Robotiq 3F, decoded.
 
 Source: ``exp_04_09_2015_A20_T3_K10and30.mat`` from the author's public repository
-teteuZ/GripperKinematicControl (copy in ``tests/data/``, see its README).  The author's
+teteuZ/GripperKinematicControl (copy in ``experiments/recordings/``, see its README).  The author's
 loop (``indep_finger_control.m``) reads the position bytes, converts them with
 ``byte2o.m``, computes u = J⁻¹(K e + ξ̇_d), integrates θ + h·u into the position request
 (``o2byte.m``, bytes 6..255) and sets the speed byte from |u| (``os2byte.m``), with h the
@@ -33,6 +33,7 @@ import numpy as np
 
 from ..hardware.actuator import ActuatorParams, Motor
 from ..model.robotiq3f import ByteMap
+from .recording import find_recording
 
 RECORDING_FILE = "exp_04_09_2015_A20_T3_K10and30.mat"
 SOURCE = ("teteuZ/GripperKinematicControl, exp_04_09_2015_A20_T3_K10and30.mat "
@@ -291,14 +292,6 @@ def plot_recorded(log, config: dict, out: str | Path, rec: Recording | None = No
 
 
 def recording_path(name: str = RECORDING_FILE) -> Path:
-    """Where the recording is: ``name`` itself if it exists, else the source tree's
-    ``tests/data/`` (the project's copy)."""
-    p = Path(name)
-    if p.exists():
-        return p
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        cand = parent / "tests" / "data" / p.name
-        if cand.exists():
-            return cand
-    return p
+    """Where the recording is: ``name`` itself if it exists, else the copy shipped with the
+    package (:func:`multifinger.experiments.recording.find_recording`)."""
+    return find_recording(name)

@@ -2,7 +2,7 @@
 Figs. 4.14–4.15): load it and decode it.
 
 The file is ``12DOF_exp.mat`` from the author's public repository
-teteuZ/GripperKinematicControl (``tests/data/README.md``).  :func:`decode` recovers, from the
+teteuZ/GripperKinematicControl (``experiments/recordings/README.md``).  :func:`decode` recovers, from the
 data alone, everything a replay needs:
 
 * the author's start θ_0 (his ``joint_ctrl_vec`` holds θ *after* each step, his first step
@@ -45,19 +45,23 @@ PREGRASP_STATES = tuple(f"p{k}.{c}" for k in (1, 2, 3) for c in "xyz")
 OBJECT_STATES = tuple([f"po.{c}" for c in "xyz"] + [f"p{a}{a + 1}.{c}" for a in (1, 2) for c in "xyz"])
 
 
+#: the author's recordings ship with the package (``experiments/recordings/``, its README)
+RECORDINGS_DIR = Path(__file__).resolve().parent / "recordings"
+
+
 def find_recording(name: str | Path = RECORDING_FILE) -> Path:
     """The recording's path: ``name`` itself (absolute or from the working directory), else
-    the source tree's ``tests/data/`` (a checkout of this project)."""
+    the copy shipped with the package (``multifinger/experiments/recordings/``)."""
     p = Path(name)
     candidates = [p]
     if not p.is_absolute():
-        candidates.append(Path(__file__).resolve().parents[3] / "tests" / "data" / p.name)
+        candidates.append(RECORDINGS_DIR / p.name)
     for c in candidates:
         if c.is_file():
             return c
     raise ConfigError(
         f"recording {str(name)!r} not found (looked in {', '.join(str(c) for c in candidates)}); "
-        f"it is {RECORDING_FILE} from {SOURCE}: pass --set recording.file=PATH")
+        f"it is {p.name} from {SOURCE}: pass --set recording.file=PATH")
 
 
 @dataclass(frozen=True)
