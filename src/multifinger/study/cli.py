@@ -19,7 +19,8 @@ def cli_study(argv: list[str] | None = None) -> int:
 
 def cli_robustness(argv: list[str]) -> int:
     """``multifinger study robustness EXPERIMENT --trials N [--seed S] [--config FILE]
-    [-o DIR] [--workers K | --scheduler ADDRESS] [--resume] [--json]``."""
+    [-o DIR] [--plant kinematic|mujoco] [--workers K | --scheduler ADDRESS] [--resume]
+    [--json]``."""
     ap = argparse.ArgumentParser(
         prog="multifinger study robustness",
         description="Monte-Carlo robustness of an experiment's thesis checks under perturbed "
@@ -28,7 +29,11 @@ def cli_robustness(argv: list[str]) -> int:
     ap.add_argument("--trials", type=int, required=True, help="number of trials")
     ap.add_argument("--seed", type=int, default=0, help="study seed (trial i: seed and i alone)")
     ap.add_argument("--config", help="TOML file with a [perturbations] table (docs/studies.md)")
-    ap.add_argument("-o", "--out", help="output directory (default study-robustness-NAME)")
+    ap.add_argument("-o", "--out", help="output directory (default study-robustness-NAME, "
+                                        "-mujoco appended on MuJoCo)")
+    ap.add_argument("--plant", choices=["kinematic", "mujoco"], default="kinematic",
+                    help="kinematic: trials batched (default); mujoco: one physics run a trial, "
+                         "chunks of trials on the workers")
     where = ap.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, help="run the chunks on a local Dask cluster of K processes")
     where.add_argument("--scheduler", help="run the chunks on an existing Dask cluster, tcp://HOST:8786")
@@ -50,7 +55,8 @@ def cli_robustness(argv: list[str]) -> int:
     try:
         s = run_study(a.experiment, a.trials, seed=a.seed, config_file=a.config, out=a.out,
                       workers=a.workers, scheduler=a.scheduler, resume=a.resume, chunk=a.chunk,
-                      overrides=a.set, progress=False if a.quiet else None, plots=not a.no_plots)
+                      overrides=a.set, progress=False if a.quiet else None, plots=not a.no_plots,
+                      plant=a.plant)
     except (MultifingerError, ValueError, OSError) as exc:
         print(f"multifinger study robustness: error: {exc}", file=sys.stderr)
         return 2

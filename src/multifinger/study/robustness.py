@@ -24,10 +24,8 @@ from __future__ import annotations
 
 import copy
 import csv
-import hashlib
 import json
 import math
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,6 +34,7 @@ import numpy as np
 
 from ..experiments.metrics import check_band
 from ..experiments.runner import apply_overrides, load_config
+from .chunks import default_chunk, fingerprint_of, run_chunks, write_json
 from .perturb import DEFAULTS, ORDER, Distribution, distributions, load_spec
 from .trials import run_chunk
 
@@ -57,91 +56,85 @@ def _spec_of(dists: dict[str, Distribution]) -> dict[str, Any]:
     return {n: {"dist": d.dist, **d.params} for n, d in dists.items()}
 
 
-def fingerprint(config: dict, dists: dict[str, Distribution], seed: int, trials: int, chunk: int) -> str:
-    """What the chunk files of a study depend on, hashed."""
-    blob = json.dumps({"config": config, "perturbations": _spec_of(dists), "seed": seed,
-                       "trials": trials, "chunk": chunk}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()
+def fingerprint(config: dict, dists: dict[str, Distribution], seed: int, trials: int, chunk: int,
+                **more: Any) -> str:
+    """What the chunk files of a study depend on, hashed (``more``: e.g. the plant, when
+    not the kinematic one)."""
+    return fingerprint_of({"config": config, "perturbations": _spec_of(dists), "seed": seed,
+                           "trials": trials, "chunk": chunk, **more})
 
 
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data))
-    os.replace(tmp, path)  # a chunk file is complete or absent, never half written
+_write_json = write_json  # the name this module used
 
 
 def run_study(experiment: str, trials: int, *, seed: int = 0, config_file: str | None = None,
               out: str | Path | None = None, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, chunk: int | None = None,
               overrides: list[str] | None = None, progress: bool | None = None, plots: bool = True,
-              on_chunk: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-    """Run (or resume) a robustness study; returns the summary (also in DIR/summary.json)."""
+              on_chunk: Callable[[int, int], None] | None = None, plant: str = "kinematic",
+              plant_options: dict | None = None) -> dict[str, Any]:
+    """Run (or resume) a robustness study; returns the summary (also in DIR/summary.json).
+    ``plant="mujoco"``: every trial is one MuJoCo run (:mod:`.mujoco_trials`)."""
     if trials < 1:
         raise ValueError("--trials must be ≥ 1")
+    if plant not in ("kinematic", "mujoco"):
+        raise ValueError(f"plant must be 'kinematic' or 'mujoco', got {plant!r}")
     config = apply_overrides(load_config(experiment), overrides)
     if "recording" in config:
         raise ValueError(f"{experiment} replays a recording: nothing to perturb")
+    if plant == "mujoco":
+        from ..experiments.run import skip_reason
+
+        why = skip_reason(config, plant)
+        if why is not None:
+            raise ValueError(f"{experiment} does not run on the MuJoCo plant: {why}")
     dists = distributions(load_spec(config_file))
     name = str(config.get("name", Path(experiment).stem))
-    out = Path(out) if out else Path(f"study-robustness-{name}")
-    if chunk is None:
-        par = max(1, int(workers or 1))
-        chunk = int(min(2000, max(25, math.ceil(trials / (4 * par)))))
+    out = Path(out) if out else Path(f"study-robustness-{name}" + ("-mujoco" if plant == "mujoco" else ""))
+    if chunk is None:  # a MuJoCo trial is one physics run: small chunks balance the workers
+        chunk = (default_chunk(trials, workers, 1, 10) if plant == "mujoco"
+                 else default_chunk(trials, workers, 25, 2000))
     chunk = max(1, int(chunk))
-    fp = fingerprint(config, dists, seed, trials, chunk)
-    cdir = out / "chunks"
-    cdir.mkdir(parents=True, exist_ok=True)
-    manifest = out / "study.json"
-    if manifest.exists() and resume:
-        old = json.loads(manifest.read_text())
-        if old.get("fingerprint") != fp:
-            raise ValueError(f"{out}: --resume needs the same experiment, config, seed, trials and "
-                             f"chunk as the study there (study.json)")
+    more: dict[str, Any] = {} if plant == "kinematic" else {"plant": plant,
+                                                            "plant_options": plant_options or {}}
+    fp = fingerprint(config, dists, seed, trials, chunk, **more)
+    manifest = {"experiment": name, "trials": trials, "seed": seed, "chunk": chunk,
+                "perturbations": _spec_of(dists), "fingerprint": fp, **more}
+    if plant == "mujoco":
+        from .mujoco_trials import run_mujoco_chunk
+
+        def args(a: int, b: int) -> tuple[Any, ...]:
+            return (config, dists, seed, a, b, plant_options)
+
+        fn: Callable[..., dict[str, Any]] = run_mujoco_chunk
     else:
-        for f in cdir.glob("chunk_*.json"):
-            f.unlink()
-    _write_json(manifest, {"experiment": name, "trials": trials, "seed": seed, "chunk": chunk,
-                           "perturbations": _spec_of(dists), "fingerprint": fp})
-    ranges = [(a, min(a + chunk, trials)) for a in range(0, trials, chunk)]
-    path = {a: cdir / f"chunk_{a:09d}.json" for a, _ in ranges}
-    pending = [(a, b) for a, b in ranges if not path[a].exists()]
-    from ..control.loop import Progress
+        def args(a: int, b: int) -> tuple[Any, ...]:
+            return (config, dists, seed, a, b)
 
-    done = trials - sum(b - a for a, b in pending)
-    bar = Progress(trials, f"robustness {name}", progress)
-    bar.update(done)
+        fn = run_chunk
+    chunks = run_chunks(fn, args, trials, chunk, out, manifest, workers=workers,
+                        scheduler=scheduler, resume=resume, progress=progress, on_chunk=on_chunk,
+                        label=f"robustness {name}" + (" (mujoco)" if plant == "mujoco" else ""),
+                        mismatch="--resume needs the same experiment, config, seed, trials and "
+                                 "chunk as the study there (study.json)")
+    rows = [r for c in chunks for r in c["trials"]]
+    scored = config
+    if plant == "mujoco":
+        from .mujoco_trials import mujoco_checks
 
-    def store(res: dict[str, Any]) -> None:
-        nonlocal done
-        _write_json(path[res["start"]], res)
-        done += res["stop"] - res["start"]
-        bar.update(done)
-        if on_chunk is not None:
-            on_chunk(res["start"], res["stop"])
-
-    try:
-        if workers or scheduler:
-            from .cluster import map_chunks
-
-            args = [(config, dists, seed, a, b) for a, b in pending]
-            for res in map_chunks(run_chunk, args, workers=workers, scheduler=scheduler):
-                store(res)
-        else:
-            for a, b in pending:
-                store(run_chunk(config, dists, seed, a, b))
-    finally:
-        bar.close()
-    rows = []
-    for a, _ in ranges:
-        rows += json.loads(path[a].read_text())["trials"]
-    summary = summarize(name, config, dists, seed, rows)
+        specs, rows = mujoco_checks(config, rows)
+        scored = {**config, "checks": specs}
+    summary = summarize(name, scored, dists, seed, rows)
+    if plant == "mujoco":
+        summary["plant"] = "mujoco"
+        summary["lost_at"] = [r.get("lost_at") for r in rows]
     _write_json(out / "summary.json", summary)
-    _write_trials_csv(out / "trials.csv", rows, config)
+    _write_trials_csv(out / "trials.csv", rows, scored)
     if plots:
         try:
             from .plots import plot_study
 
-            plot_study(summary, rows, config, out)
+            plot_study(summary, rows, scored, out)
         except ImportError:  # matplotlib missing: the numbers are there
             pass
     return summary
@@ -245,5 +238,7 @@ def _write_trials_csv(path: Path, rows: list[dict[str, Any]], config: dict) -> N
 
 
 def json_line(summary: dict[str, Any]) -> str:
-    """The ``--json`` line: experiment, trials, seed, and per check its pass rate and CI."""
-    return json.dumps({k: copy.deepcopy(summary[k]) for k in ("experiment", "trials", "seed", "checks")})
+    """The ``--json`` line: experiment, trials, seed, and per check its pass rate and CI (and
+    the plant, on MuJoCo)."""
+    keys = ("experiment", "trials", "seed", "checks") + (("plant",) if "plant" in summary else ())
+    return json.dumps({k: copy.deepcopy(summary[k]) for k in keys})
