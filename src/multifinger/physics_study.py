@@ -96,9 +96,51 @@ def tracking_run(*, mu: float = 1.0, mass: float = 0.05, lambda_r: float = 10.0,
 runner_tracking_run = tracking_run
 
 
+def margin_row(base: dict, combo: tuple[float, float, float, float], duration: float,
+               out: str | Path) -> dict:
+    """One grasp-margin run, (ω, λ_r, mass, μ) = ``combo`` on ``base`` for ``duration`` s, as a
+    row: held, lost_at, the smallest pad normal force, the friction used, the true tracking
+    error and drift; a failed grasp is a data point (held False), a crashed run has held None
+    and its ``error``."""
+    om, lam, mass, mu = combo
+    keys = dict(omega=om, mu=mu, mass=mass, lambda_r=lam)
+    try:
+        sub = os.path.join(str(out), "runs", f"w{om:.3g}_mu{mu:g}_m{mass:g}_lr{lam:g}")
+        g = tracking_run(mu=mu, mass=mass, lambda_r=lam, T=duration, omega=om, out=sub,
+                         config=base)["grasp"]
+        fnmin = min(v["min"] for v in g["normal_force"].values())
+        return dict(**keys, held=g["held"], lost_at=g["lost_at"], fn_min=fnmin,
+                    friction_ratio_max=g["friction_ratio_max"],
+                    tracking_error_max_after_10s_mm=g.get("tracking_error_max_after_10s_mm"),
+                    tracking_error_rms_mm=g.get("tracking_error_rms_mm"),
+                    drift_max_mm=g["drift_max_mm"], error=None, grasp_failure=None)
+    except PlantError as exc:  # the grasp failed (acquisition/physics): a data point
+        return dict(**keys, held=False, lost_at=0.0, fn_min=None, friction_ratio_max=None,
+                    tracking_error_max_after_10s_mm=None, tracking_error_rms_mm=None,
+                    drift_max_mm=None, error=None, grasp_failure=str(exc))
+    except Exception as exc:  # noqa: BLE001 - a crashed run is no data: held unknown
+        return dict(**keys, held=None, lost_at=None, fn_min=None, friction_ratio_max=None,
+                    tracking_error_max_after_10s_mm=None, tracking_error_rms_mm=None,
+                    drift_max_mm=None, error=f"{type(exc).__name__}: {exc}")
+
+
+def margin_chunk(base: dict, combos: list, duration: float, out: str, start: int,
+                 stop: int) -> dict:
+    """Runs start..stop−1 of the study's (ω, λ_r, mass, μ) list (one Dask task)."""
+    return {"start": start, "stop": stop,
+            "rows": [margin_row(base, tuple(combos[i]), duration, out) for i in range(start, stop)]}
+
+
+def study_combos(a) -> list[tuple[float, float, float, float]]:  # a: the parsed arguments
+    """The runs of a grasp-margin study, (ω, λ_r, mass, μ), μ varying fastest."""
+    return [(om, lam, mass, mu) for om in a.omega for lam in a.lambda_r for mass in a.mass
+            for mu in a.mu]
+
+
 def cli_study(argv: list[str] | None = None) -> int:
     """``multifinger study grasp-margin [--mu ...] [--mass ...] [--lambda-r ...] [--omega ...]
-    [-T s] [--config NAME] [--set KEY=VALUE ...] [-o DIR]``."""
+    [-T s] [--config NAME] [--set KEY=VALUE ...] [-o DIR] [--workers K | --scheduler ADDRESS]
+    [--chunk C] [--resume] [--json]``."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="multifinger study",
@@ -120,6 +162,13 @@ def cli_study(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a further config override for every run, as in 'multifinger run'")
     ap.add_argument("-o", "--out", default="study-grasp-margin", help="output directory")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="run the runs on a local Dask cluster of K processes")
+    where.add_argument("--scheduler", help="run the runs on an existing Dask cluster, tcp://HOST:8786")
+    ap.add_argument("--chunk", type=int, default=1, help="runs per chunk (one Dask task; default 1)")
+    ap.add_argument("--resume", action="store_true", help="keep the runs already in DIR/chunks")
+    ap.add_argument("--json", action="store_true", help="print the summary as one JSON line, last")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
     for name, vals in (("mu", a.mu), ("mass", a.mass), ("lambda-r", a.lambda_r)):
         if any((not np.isfinite(v)) or v < 0 for v in vals) or (name == "mass" and min(vals) <= 0):
@@ -129,7 +178,11 @@ def cli_study(argv: list[str] | None = None) -> int:
     if a.duration <= 0:
         print("multifinger: error: study: --duration must be > 0", file=sys.stderr)
         return 2
+    if (a.workers is not None and a.workers < 1) or a.chunk < 1:
+        print("multifinger: error: study: --workers and --chunk must be ≥ 1", file=sys.stderr)
+        return 2
     from .experiments.runner import apply_overrides, load_config
+    from .study.chunks import fingerprint_of, run_chunks
 
     try:  # a bad config or override is an error before any run
         base = apply_overrides(load_config(a.config), a.set)
@@ -138,60 +191,41 @@ def cli_study(argv: list[str] | None = None) -> int:
         print(f"multifinger study: error: {exc}", file=sys.stderr)
         return 2
     os.makedirs(a.out, exist_ok=True)
-    rows = []
     t0 = time.perf_counter()
     hdr = f"{'omega':>6} {'mu':>6} {'mass kg':>8} {'lambda_r':>8} {'held':>5} {'lost_at s':>9} " \
           f"{'fn_min N':>8} {'ft/fn max':>9} {'trk rms mm':>10} {'drift mm':>8}"
     print(f"loop: multifinger run {base.get('name', a.config)} --plant mujoco"
           f"{''.join(' --set ' + s for s in a.set)}, {a.duration:g} s per run")
-    print(hdr)
-    combos = [(om, lam, mass) for om in a.omega for lam in a.lambda_r for mass in a.mass]
-    for om, lam, mass in combos:
-        for mu in a.mu:
-            try:
-                sub = os.path.join(a.out, "runs", f"w{om:.3g}_mu{mu:g}_m{mass:g}_lr{lam:g}")
-                g = tracking_run(mu=mu, mass=mass, lambda_r=lam, T=a.duration, omega=om,
-                                 out=sub, config=base)["grasp"]
-                fnmin = min(v["min"] for v in g["normal_force"].values())
-                row = dict(omega=om, mu=mu, mass=mass, lambda_r=lam, held=g["held"], lost_at=g["lost_at"],
-                           fn_min=fnmin, friction_ratio_max=g["friction_ratio_max"],
-                           tracking_error_max_after_10s_mm=g.get("tracking_error_max_after_10s_mm"),
-                           tracking_error_rms_mm=g.get("tracking_error_rms_mm"),
-                           drift_max_mm=g["drift_max_mm"], error=None, grasp_failure=None)
-            except PlantError as exc:  # the grasp failed (acquisition/physics): a data point
-                row = dict(omega=om, mu=mu, mass=mass, lambda_r=lam, held=False, lost_at=0.0, fn_min=None,
-                           friction_ratio_max=None, tracking_error_max_after_10s_mm=None,
-                           tracking_error_rms_mm=None,
-                           drift_max_mm=None, error=None, grasp_failure=str(exc))
-            except Exception as exc:  # noqa: BLE001 - a crashed run is no data: held unknown
-                row = dict(omega=om, mu=mu, mass=mass, lambda_r=lam, held=None, lost_at=None, fn_min=None,
-                           friction_ratio_max=None, tracking_error_max_after_10s_mm=None,
-                           tracking_error_rms_mm=None,
-                           drift_max_mm=None, error=f"{type(exc).__name__}: {exc}")
-                print(f"multifinger study: run omega={om:.3g} mu={mu:g} mass={mass:g} "
-                      f"lambda_r={lam:g} failed: {row['error']}", file=sys.stderr)
-            rows.append(row)
+    print(hdr, flush=True)
+    combos = study_combos(a)
+    out = Path(a.out)
+    fp = fingerprint_of({"study": "grasp-margin", "config": base, "combos": combos,
+                         "duration": a.duration, "chunk": a.chunk})
+    manifest = {"study": "grasp-margin", "config": base.get("name", a.config), "runs": len(combos),
+                "duration": a.duration, "chunk": a.chunk, "fingerprint": fp}
 
-            def fmt(v, f="{:.3g}"):
-                return "-" if v is None else f.format(v)
+    def show(start: int, stop: int) -> None:  # a chunk was written: its rows, as they complete
+        for row in json.loads((out / "chunks" / f"chunk_{start:09d}.json").read_text())["rows"]:
+            _print_row(row)
 
-            held_s = "ERR" if row["held"] is None else ("yes" if row["held"] else "NO")
-            print(f"{om:6.3g} {mu:6.3g} {mass:8.3g} {lam:8.3g} {held_s:>5} "
-                  f"{fmt(row['lost_at']):>9} {fmt(row['fn_min']):>8} "
-                  f"{fmt(row['friction_ratio_max']):>9} "
-                  f"{fmt(row['tracking_error_rms_mm']):>10} {fmt(row['drift_max_mm']):>8}",
-                  flush=True)
+    try:
+        chunks = run_chunks(margin_chunk, lambda s, e: (base, combos, a.duration, a.out, s, e),
+                            len(combos), a.chunk, out, manifest, workers=a.workers,
+                            scheduler=a.scheduler, resume=a.resume, label="grasp-margin",
+                            progress=False if a.quiet else None, on_chunk=show,
+                            mismatch="--resume needs the same config, overrides, sweep, duration "
+                                     "and chunk as the study there (study.json)")
+    except ValueError as exc:
+        print(f"multifinger study: error: {exc}", file=sys.stderr)
+        return 2
+    rows = [r for c in chunks for r in c["rows"]]
     with open(os.path.join(a.out, "grasp_margin.json"), "w") as fh:
         json.dump({"duration": a.duration, "omega": list(a.omega), "loop": "runner",
                    "config": base.get("name", a.config), "overrides": list(a.set), "rows": rows},
                   fh, indent=2)
     # smallest μ that holds, per (mass, λ_r); crashed runs (held None) are not data
     errors = [r for r in rows if r["held"] is None]
-    summary = {}
-    for om, lam, mass in combos:
-        held = [r["mu"] for r in rows if (r["omega"], r["lambda_r"], r["mass"]) == (om, lam, mass)
-                and r["held"] is True]
-        summary[f"omega={om:.3g},mass={mass:g},lambda_r={lam:g}"] = min(held) if held else None
+    summary = margin_summary(rows, study_combos(a))
     print("smallest μ that held:", json.dumps(summary))
     try:
         _plot(rows, a, os.path.join(a.out, "grasp_margin.png"))
@@ -202,8 +236,38 @@ def cli_study(argv: list[str] | None = None) -> int:
     if errors:
         print(f"multifinger: error: study: {len(errors)} of {len(rows)} runs crashed (ERR rows, "
               f"excluded from the summary; see 'error' in grasp_margin.json)", file=sys.stderr)
-        return 1
-    return 0
+    if a.json:
+        print(json.dumps({"study": "grasp-margin", "config": base.get("name", a.config),
+                          "runs": len(rows), "duration": a.duration, "errors": len(errors),
+                          "smallest_mu_held": summary}))
+    return 1 if errors else 0
+
+
+def margin_summary(rows: list[dict], combos: list) -> dict[str, float | None]:
+    """The smallest μ that held, per (ω, mass, λ_r) (crashed runs are not data)."""
+    summary: dict[str, float | None] = {}
+    for om, lam, mass, _ in combos:
+        held = [r["mu"] for r in rows if (r["omega"], r["lambda_r"], r["mass"]) == (om, lam, mass)
+                and r["held"] is True]
+        summary[f"omega={om:.3g},mass={mass:g},lambda_r={lam:g}"] = min(held) if held else None
+    return summary
+
+
+def _print_row(row: dict) -> None:
+    """One line of the grasp-margin table (a crashed run also on stderr)."""
+    def fmt(v, f="{:.3g}"):
+        return "-" if v is None else f.format(v)
+
+    om, mu, mass, lam = row["omega"], row["mu"], row["mass"], row["lambda_r"]
+    if row["held"] is None:
+        print(f"multifinger study: run omega={om:.3g} mu={mu:g} mass={mass:g} "
+              f"lambda_r={lam:g} failed: {row['error']}", file=sys.stderr)
+    held_s = "ERR" if row["held"] is None else ("yes" if row["held"] else "NO")
+    print(f"{om:6.3g} {mu:6.3g} {mass:8.3g} {lam:8.3g} {held_s:>5} "
+          f"{fmt(row['lost_at']):>9} {fmt(row['fn_min']):>8} "
+          f"{fmt(row['friction_ratio_max']):>9} "
+          f"{fmt(row['tracking_error_rms_mm']):>10} {fmt(row['drift_max_mm']):>8}",
+          flush=True)
 
 
 def _plot(rows: list[dict], a, path: str) -> None:  # a: the parsed study arguments
