@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from multifinger.measurement import Measurement
 import multifinger as mf
+from multifinger.measurement import Measurement
 from multifinger.plants.kinematic import KinematicPlant
 from multifinger.study.mujoco_trials import SensedPlant, quantized_rate
 from multifinger.study.robustness import run_study
