@@ -86,7 +86,9 @@ def test_a_killed_workers_chunk_is_retried_and_nothing_lost(serial, tmp_path):
     d = run_study("object-tracking", TRIALS, seed=3, out=tmp_path / "kill", chunk=1, workers=2,
                   overrides=SHORT, progress=False, plots=False, plant="mujoco",
                   on_chunk=kill_a_worker)
-    assert killed and not psutil.pid_exists(killed[0]) or psutil.Process(killed[0]).status() == "zombie"
+    assert killed  # a worker died mid-study ...
+    assert not psutil.pid_exists(killed[0]) or psutil.Process(killed[0]).status() == psutil.STATUS_ZOMBIE
+    # ... and its chunk ran again on a live one: every trial there, bitwise the serial ones
     assert _rows(tmp_path / "kill") == rows
     assert d["checks"] == s["checks"]
 
