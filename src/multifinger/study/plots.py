@@ -33,7 +33,8 @@ def plot_study(summary: dict[str, Any], rows: list[dict[str, Any]], config: dict
     ax.set_xticks(range(len(names)), [m.replace(".", ".\n", 1) for m in names], fontsize=8)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("pass rate (95 % Wilson interval)")
-    ax.set_title(f"{summary['experiment']}: {summary['trials']} trials, seed {summary['seed']}")
+    on = f" on {summary['plant']}" if summary.get("plant") else ""
+    ax.set_title(f"{summary['experiment']}{on}: {summary['trials']} trials, seed {summary['seed']}")
     fig.tight_layout()
     files.append(out / "fig_pass_rates.png")
     fig.savefig(files[-1], dpi=110)
