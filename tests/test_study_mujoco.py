@@ -7,6 +7,7 @@ trials add (θ_a delay, noise, the gripper's bytes) against the kinematic plant'
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -75,13 +76,14 @@ def test_a_killed_workers_chunk_is_retried_and_nothing_lost(serial, tmp_path):
     def kill_a_worker(start: int, stop: int) -> None:
         if killed:
             return
-        # the worker processes of the local cluster: multiprocessing children of this process
-        procs = [p for p in psutil.Process().children(recursive=True)
-                 if any("spawn_main" in a for a in p.cmdline())]
-        assert len(procs) == 2, [p.cmdline() for p in procs]
-        # both are busy: 3 one-trial chunks remain for 2 workers when the first completes
-        procs[0].kill()
-        killed.append(procs[0].pid)
+        from distributed import default_client
+
+        client = default_client()  # the study's client (this callback runs in its thread)
+        busy = [w for w, keys in client.processing().items() if keys]
+        assert busy  # 3 one-trial chunks remain for 2 workers when the first completes
+        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+        psutil.Process(pid).kill()  # SIGKILL a worker that holds a chunk
+        killed.append(pid)
 
     d = run_study("object-tracking", TRIALS, seed=3, out=tmp_path / "kill", chunk=1, workers=2,
                   overrides=SHORT, progress=False, plots=False, plant="mujoco",
