@@ -96,6 +96,44 @@ def test_a_killed_workers_chunk_is_retried_and_nothing_lost(serial, tmp_path):
 
 
 @pytest.mark.timeout(300)
+def test_an_existing_cluster_through_its_scheduler_address(serial, tmp_path):
+    """--scheduler tcp://HOST:PORT: a cluster started elsewhere (here: in this test)."""
+    distributed = pytest.importorskip("distributed")
+    s, rows = serial
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None, silence_logs=40,
+                                  scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        d = run_study("object-tracking", TRIALS, seed=3, out=tmp_path / "remote", chunk=2,
+                      scheduler=address, overrides=SHORT, progress=False, plots=False,
+                      plant="mujoco")
+        assert len(cluster.workers) == 2  # the study left the cluster running
+    assert _rows(tmp_path / "remote") == rows
+    assert d["checks"] == s["checks"]
+
+
+@pytest.mark.timeout(120)
+def test_cli_json_line_names_the_plant(tmp_path):
+    pytest.importorskip("mujoco")
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "multifinger.cli", "study", "robustness",
+                        "object-tracking", "--plant", "mujoco", "--trials", "1", "--seed", "2",
+                        "-o", str(out), "--json", "--quiet", "--no-plots", "--set", "duration=0.5"],
+                       capture_output=True, text=True, timeout=110,
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")})
+    assert r.returncode == 0, r.stderr
+    last = json.loads(r.stdout.strip().splitlines()[-1])
+    assert set(last) == {"experiment", "trials", "seed", "checks", "plant"}
+    assert last["plant"] == "mujoco" and last["trials"] == 1 and last["seed"] == 2
+    assert list(last["checks"])[0] == "grasp.held"
+    assert json.loads((out / "study.json").read_text())["plant"] == "mujoco"
+
+
+@pytest.mark.timeout(300)
 def test_resume_after_an_interruption_finishes_with_the_same_result(serial, tmp_path):
     s, rows = serial
     out = tmp_path / "cut"

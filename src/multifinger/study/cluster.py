@@ -20,8 +20,11 @@ def _client(workers: int | None, scheduler: str | None):
                          "pip install 'multifinger[cluster]'") from exc
     if scheduler:
         return Client(scheduler, timeout="30s"), None
+    # no dashboard; the scheduler's health/metrics HTTP endpoint on a free loopback port
+    # (not 8787: another cluster on this machine may hold it)
     cluster = LocalCluster(n_workers=int(workers or 1), threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None, silence_logs=40)
+                           host="127.0.0.1", dashboard_address=None, silence_logs=40,
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     return Client(cluster), cluster
 
 
