@@ -209,7 +209,8 @@ def cli_study(argv: list[str] | None = None) -> int:
             _print_row(row)
 
     try:
-        chunks = run_chunks(margin_chunk, lambda s, e: (base, combos, a.duration, a.out, s, e),
+        run_dir = os.path.abspath(a.out)  # the run folders, written by whichever worker runs them
+        chunks = run_chunks(margin_chunk, lambda s, e: (base, combos, a.duration, run_dir, s, e),
                             len(combos), a.chunk, out, manifest, workers=a.workers,
                             scheduler=a.scheduler, resume=a.resume, label="grasp-margin",
                             progress=False if a.quiet else None, on_chunk=show,
