@@ -224,3 +224,100 @@ def test_device_source_delivers_frames(kind, module):
         assert f.depth is not None and f.depth.shape == f.rgb.shape[:2]
     finally:
         src.close()
+
+
+# --- lens distortion (camera.dist): the oracle is a frame distorted by cv2.projectPoints -----
+
+DIST = np.array([-0.2, 0.05, 0.001, -0.001, 0.0])  # k1, k2, p1, p2, k3: a wide-ish lens
+DISC_BG, DISC_RED = np.array([40.0, 40.0, 40.0]), np.array([0.0, 0.0, 230.0])
+
+
+def _disc_through_lens(cam, u0, v0, rad, dist, sub=6):
+    """A red disc of the *pinhole* image (centre (u0, v0), radius rad px) seen through a lens
+    with coefficients ``dist``: a dense grid of pinhole pixel positions around the disc is sent
+    forward through cv2.projectPoints (the Brown–Conrady model) and each distorted pixel gets
+    the fraction of the grid points landing in it that lie inside the disc.  No inverse of the
+    distortion is used, so this is independent of the undistortion under test."""
+    K = np.array([[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]])
+    m = rad + 25.0
+    s = (np.arange(int(2 * m * sub)) + 0.5) / sub - m
+    uu, vv = np.meshgrid(u0 + s, v0 + s)
+    inside = ((uu - u0) ** 2 + (vv - v0) ** 2 <= rad ** 2).ravel()
+    pts = np.stack([(uu.ravel() - cam.cx) / cam.fx, (vv.ravel() - cam.cy) / cam.fy, np.ones(uu.size)], 1)
+    q, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), K, np.asarray(dist, float))
+    q = q.reshape(-1, 2)
+    W, H = int(cam.width), int(cam.height)
+    iu, iv = np.rint(q[:, 0]).astype(int), np.rint(q[:, 1]).astype(int)
+    ok = (iu >= 0) & (iu < W) & (iv >= 0) & (iv < H)
+    idx = iv[ok] * W + iu[ok]
+    tot = np.bincount(idx, minlength=H * W).astype(float)
+    hit = np.bincount(idx, weights=inside[ok].astype(float), minlength=H * W)
+    frac = np.divide(hit, tot, out=np.zeros_like(hit), where=tot > 0).reshape(H, W)
+    img = DISC_BG[None, None, :] + frac[:, :, None] * (DISC_RED - DISC_BG)[None, None, :]
+    return np.rint(img).astype(np.uint8)
+
+
+def test_undistortion_recovers_the_pinhole_centroid(tmp_path):
+    """A replayed frame taken through a known lens: with [camera] dist the detected centroid is
+    the pinhole one (the disc's centre) to 0.05 px and the area within 3 %; without, it is
+    several px off (the test can fail)."""
+    from multifinger.vision.undistort import Undistorter
+
+    cam = Camera()
+    u0, v0, rad = 520.0, 390.0, 30.0  # far from the principal point: the lens moves it ≈ 10 px
+    img = _disc_through_lens(cam, u0, v0, rad, DIST)
+    pinhole = _disc_through_lens(cam, u0, v0, rad, np.zeros(5))
+    depth = np.full(img.shape[:2], 0.9, np.float32)
+    rec = FrameRecorder(tmp_path)
+    rec.write(Frame(img, depth, 0.0, (cam.fx, cam.fy, cam.cx, cam.cy, 640, 480), 0))
+    rec.close()
+    area0 = BallDetector("red").detect_full(pinhole).features.area
+    scene = Scene(np.zeros(3), 0.03, np.eye(3), [], 0.5)
+    raw = sources.SourceCamera(sources.ReplaySource(tmp_path), BallDetector("red"), cam).measure(scene)
+    und = sources.SourceCamera(sources.ReplaySource(tmp_path), BallDetector("red"), cam,
+                               undistort=Undistorter(cam, DIST))
+    f = und.measure(scene)
+    assert raw.valid and f.valid
+    assert np.linalg.norm(raw.centroid - [u0, v0]) > 5.0
+    assert np.allclose(f.centroid, [u0, v0], atol=0.05), f.centroid
+    assert abs(f.area - area0) < 0.03 * area0
+    assert und.last is not None and und.last[1] is not None  # depth remapped alongside
+    assert np.nanmax(np.abs(und.last[1][int(v0), int(u0)] - 0.9)) == 0  # nearest: no mixed depth
+    assert und.describe()["undistort"]["dist"] == DIST.tolist()
+
+
+def test_undistorter_zero_coefficients_pass_through_and_bad_ones_refused():
+    from multifinger.vision.undistort import Undistorter
+
+    cam = Camera()
+    img = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    out, d = Undistorter(cam, [0, 0, 0, 0])(img, None)
+    assert out is img and d is None
+    with pytest.raises(ConfigError, match="4, 5, 8, 12 or 14"):
+        Undistorter(cam, [0.1, 0.2, 0.3])
+    with pytest.raises(ConfigError, match="640×480"):
+        Undistorter(cam, DIST)(img[:100], None)
+
+
+def test_camera_dist_reaches_a_replay_sensor(tmp_path):
+    """[camera] dist (in the config or its camera file) is applied to a replay's frames; the
+    rendered camera, a pinhole renderer, is not undistorted."""
+    from multifinger.experiments import tomlio
+    from multifinger.experiments.config import apply_overrides, load_config
+    from multifinger.experiments.factory import build_experiment, make_plant
+
+    cam = Camera()
+    rec = FrameRecorder(tmp_path / "f")
+    rec.write(Frame(np.zeros((480, 640, 3), np.uint8), None, 0.0, (cam.fx, cam.fy, cam.cx, cam.cy, 640, 480), 0))
+    rec.close()
+    (tmp_path / "cam.toml").write_text(tomlio.dumps({"camera": {"dist": DIST.tolist()}}))
+    for over in (["camera.dist=[-0.2, 0.05, 0.001, -0.001, 0.0]"], [f"camera.file={tmp_path / 'cam.toml'}"]):
+        built = build_experiment(apply_overrides(load_config("ibvs-planar"), over))
+        p = make_plant(built, "kinematic", f"replay:{tmp_path / 'f'}")
+        assert np.array_equal(p.sensor.undistort.dist, DIST)
+        assert p.sensor.describe()["undistort"]["dist"] == DIST.tolist()
+    with pytest.raises(ConfigError, match="camera.dist"):  # not a distortion model's length
+        build_experiment(apply_overrides(load_config("ibvs-planar"), ["camera.dist=[0.1, 0.2]"]))
+    built = build_experiment(apply_overrides(load_config("ibvs-planar"), [f"camera.dist={[0.01] * 7}"]))
+    with pytest.raises(ConfigError, match="4, 5, 8, 12 or 14"):
+        make_plant(built, "kinematic", f"replay:{tmp_path / 'f'}")

@@ -110,6 +110,7 @@ def _output_folder(path: Path, option: str) -> Path:
 
 
 def _cmd_run(args) -> int:
+    from .experiments.run import camera_note
     from .experiments.runner import run_experiment
 
     out = _output_folder(Path(args.out) if args.out else Path("results") / Path(args.name).stem,
@@ -124,6 +125,9 @@ def _cmd_run(args) -> int:
     if getattr(args, "video", None):
         _video(args, res)
     _print_checks(res.name, res.checks)
+    note = camera_note(res.metrics)
+    if note:
+        print(note)
     print(f"results in {out}/ (log.csv, metrics.json, config.toml, figures); open {out / 'report.html'}")
     return 0 if all(c["pass"] for c in res.checks) else 1
 
@@ -271,9 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     def plant_args(s):
         s.add_argument("--plant", default="kinematic", choices=["kinematic", "emulator", "robotiq", "mujoco"],
                        help="what to drive (default: the ideal kinematic simulation)")
-        s.add_argument("--camera", default="ideal", metavar="CAMERA",
+        s.add_argument("--camera", default=None, metavar="CAMERA",
                        help="ideal projection, rendered RGB-D frames + detector, or frames from "
-                            "replay:DIR, opencv:N|URL (RGB only), realsense, kinect (visual experiments)")
+                            "replay:DIR, opencv:N|URL (RGB only), realsense, kinect (visual "
+                            "experiments; default: ideal, rendered with --plant emulator|robotiq)")
         s.add_argument("--quiet", action="store_true", help="no progress bar")
         s.add_argument("--no-plots", action="store_true", help="skip the figures")
         s.add_argument("--format", choices=["png", "svg", "pdf"], default="png",

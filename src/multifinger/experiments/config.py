@@ -254,7 +254,9 @@ OBJECT_KEYS: dict[str, Kind] = {
     "size": vector(3), "rpy": vector(3)}
 CAMERA_KEYS: dict[str, Kind] = {
     "R_cp": matrix(3, 3), "r_cp": vector(3), "intrinsics": vector((4, 6)),
-    "sigma_px": number(0.0), "sigma_area": number(0.0), "sigma_depth": number(0.0), "file": string}
+    "sigma_px": number(0.0), "sigma_area": number(0.0), "sigma_depth": number(0.0), "file": string,
+    # OpenCV distortion coefficients (k1, k2, p1, p2[, k3, ...]): removed from device/replay frames
+    "dist": vector((4, 14))}
 _BGR = vector(3)
 #: [rendered] options: the fields of vision.render.RenderOptions (applied over the Kinect preset)
 RENDER_OPTION_KEYS: dict[str, Kind] = {
@@ -374,12 +376,12 @@ def validate_camera(d: dict, where: str = "camera") -> dict:
 
 
 #: keys a camera TOML's [camera] may hold beyond CAMERA_KEYS (calibration records)
-CAMERA_FILE_EXTRA = ("dist", "reprojection_error_px", "images_used", "board", "marker")
+CAMERA_FILE_EXTRA = ("reprojection_error_px", "images_used", "board", "marker")
 
 
 def load_camera_file(path, where: str = "camera.file") -> dict:
     """The [camera] table of a camera TOML written by ``multifinger calibrate`` (its
-    calibration records dropped): R_cp, r_cp (mm), intrinsics."""
+    calibration records dropped): R_cp, r_cp (mm), intrinsics, dist."""
     try:
         doc = tomlio.load(path)
     except (OSError, ValueError) as exc:

@@ -38,15 +38,31 @@ def make_hand(name: str, **kw) -> HandModel:
 def make_camera(c: dict) -> camera_mod.Camera:
     """The pinhole camera of a [camera] table (r_cp in mm; intrinsics default: Kinect RGB;
     ``file``: a calibrated camera TOML under the table's own keys)."""
-    if "file" in c:
-        from .config import load_camera_file
-
-        c = {**load_camera_file(c["file"]), **{k: v for k, v in c.items() if k != "file"}}
+    c = camera_table(c)
     R = np.asarray(c["R_cp"], dtype=float)
     r = np.asarray(c["r_cp"], dtype=float) * MM
     intr = c.get("intrinsics", camera_mod.KINECT_RGB)
     kw = dict(zip(("fx", "fy", "cx", "cy", "width", "height"), intr, strict=False))
     return camera_mod.Camera(**kw, R_cp=R, r_cp=r)
+
+
+def camera_table(c: dict) -> dict:
+    """A [camera] table with its ``file`` (a camera TOML) merged under the table's own keys."""
+    if "file" in c:
+        from .config import load_camera_file
+
+        c = {**load_camera_file(c["file"]), **{k: v for k, v in c.items() if k != "file"}}
+    return c
+
+
+#: the plants whose ``--camera`` defaults to ``rendered`` (features of a frame, not synthesised)
+RENDERED_BY_DEFAULT = ("emulator", "robotiq")
+
+
+def default_camera(plant: str) -> str:
+    """The camera a run uses when none is asked for: ``rendered`` on the hardware plants (their
+    features then come from frames of the measured joint state), ``ideal`` elsewhere."""
+    return "rendered" if plant in RENDERED_BY_DEFAULT else "ideal"
 
 
 @dataclass
@@ -244,11 +260,11 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
         raise ConfigError(f"unknown plant {kind!r}; valid: {', '.join(PLANTS)}")
     if camera_choice(camera) is not None:
         raise ConfigError(f"unknown camera {camera!r}; valid: {camera_choice(camera)}")
-    if record is not None and (built.camera is None or camera == "ideal" or
-                               (kind == "mujoco" and camera == "rendered")):
+    if record is not None and (built.camera is None or camera == "ideal"):
         raise ConfigError("--record-frames needs a camera that takes frames (a [camera] table and "
-                          "--camera rendered|replay:DIR|opencv:N|realsense|kinect; not MuJoCo's renderer)")
+                          "--camera rendered|replay:DIR|opencv:N|realsense|kinect)")
     sensor: Any = None
+    recorder: Any = None  # the rendered camera's FrameRecorder (--record-frames)
     plant: Any
     if built.camera is not None and built.ball is None:
         raise ConfigError("a [camera] table needs an [object] table: there is no ball to watch")
@@ -263,13 +279,15 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
             if record is not None:
                 from ..vision.record import FrameRecorder
 
-                sensor.frame_sink = FrameRecorder(record).write
+                recorder = FrameRecorder(record)
+                sensor.frame_sink = recorder.write
         elif camera != "ideal":  # a frame source: replay, opencv, realsense, kinect
             from ..vision import sources
 
             sources.check_source_tasks(camera, built.config["tasks"])  # before a device opens
+            dist = camera_table(built.config["camera"]).get("dist")
             sensor = sources.make_source_camera(camera, built.camera, built.ball["radius"],
-                                                built.config.get("rendered", {}), record)
+                                                built.config.get("rendered", {}), record, dist)
         else:
             from ..sensors import IdealCamera
 
@@ -316,9 +334,14 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
         for key in ("actuator", "resync_tol"):  # the gripper model and the driver's mapping
             if key in pc and (key == "resync_tol" or kind == "emulator"):
                 options.setdefault(key, pc[key])
-        plant = robotiq.open_plant(kind, h=built.h, theta_a0=built.theta_a0, hand=built.hand,
-                                   **options)
-        return _ModelObject(plant, built, sensor)
+        try:
+            plant = robotiq.open_plant(kind, h=built.h, theta_a0=built.theta_a0, hand=built.hand,
+                                       **options)
+        except BaseException:
+            _close_sensor(sensor)  # a device camera opened above is released
+            _close_sensor(recorder)
+            raise
+        return _ModelObject(plant, built, sensor, recorder)
     if kind == "mujoco":
         from ..plants import mujoco as mj
 
@@ -332,6 +355,10 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
                               sensor=None if rendered else sensor,
                               camera=built.camera if rendered else None,
                               rendered=built.config.get("rendered", {}), options=options)
+        if rendered and record is not None:  # MuJoCo's own frames, as its detector sees them
+            from ..vision.record import FrameRecorder
+
+            plant.sensor.frame_sink = FrameRecorder(record).write
         tcfg = {t["name"]: t for t in built.config.get("tasks", [])}
         for task in built.tasks:  # lets the plant score the ball's true tracking error
             if isinstance(task, ObjectTask) and task.reference is not None:
@@ -343,14 +370,28 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
     raise AssertionError(kind)
 
 
+def _close_sensor(sensor: Any) -> None:
+    """Close a camera sensor that holds a device or a recording (idempotent closers)."""
+    close = getattr(sensor, "close", None)
+    if close is not None:
+        close()
+
+
 class _ModelObject:
     """Wraps a hardware plant that knows only θ_a: the ball pose is estimated from the
-    fingertips through the grasp (rigid grasp), so an ideal camera can see it."""
+    fingertips through the grasp (rigid grasp), so a camera can see it.
 
-    def __init__(self, plant, built: Built, sensor):
-        self.plant, self.built, self.sensor = plant, built, sensor
+    The scene the sensor is given is the plant's *measured* state: the fingers at the θ_a of
+    the position bytes, the ball where the grasp puts it on those fingertips, at the run's
+    time (s since the first read, the log's clock — so recorded frames carry the log's
+    times and a replay lines up with the run).  A source camera (replay, a device) uses
+    only that time."""
+
+    def __init__(self, plant, built: Built, sensor, recorder=None):
+        self.plant, self.built, self.sensor, self.recorder = plant, built, sensor, recorder
         self.hand = built.hand
         self.h = plant.h
+        self._t0: float | None = None
 
     def read(self):
         from ..measurement import Measurement
@@ -364,7 +405,10 @@ class _ModelObject:
         p_o = self.built.grasp.object_position(cfg.fingertip_positions)
         image = m.image
         if self.sensor is not None and image is None:
-            image = self.sensor.measure(Scene(p_o, self.built.ball["radius"], np.eye(3), cfg.finger_points, m.t))
+            if self._t0 is None:
+                self._t0 = float(m.t)
+            image = self.sensor.measure(Scene(p_o, self.built.ball["radius"], np.eye(3), cfg.finger_points,
+                                              float(m.t) - self._t0))
         truth = dict(m.truth)
         truth.update(ball_x=p_o[0], ball_y=p_o[1], ball_z=p_o[2])
         return Measurement(m.t, m.theta_a, image, truth, m.forces)
@@ -373,8 +417,16 @@ class _ModelObject:
         self.plant.command(u)
 
     def close(self):
-        self.plant.close()
+        try:
+            self.plant.close()
+        finally:
+            _close_sensor(self.sensor)
+            _close_sensor(self.recorder)
 
     def metrics(self):
         f = getattr(self.plant, "metrics", None)
-        return f() if f else {}
+        out = dict(f() if f else {})
+        if self.sensor is not None and hasattr(self.sensor, "frames"):  # frames the camera took
+            out.update(camera_frames=int(self.sensor.frames),
+                       camera_dropouts=int(getattr(self.sensor, "dropouts", 0)))
+        return out

@@ -11,7 +11,7 @@ from ..control.log import CsvLog
 from ..control.loop import run
 from . import tomlio
 from .config import EXPERIMENTS, apply_overrides, load_config
-from .factory import build_experiment, make_plant, starts_open
+from .factory import build_experiment, default_camera, make_plant, starts_open
 from .metrics import compute_metrics, evaluate_checks, held_check, on_truth
 from .result import ExperimentResult, jsonable
 
@@ -22,11 +22,14 @@ PROVENANCE_KEYS = ("plant", "camera", "noise", "seed", "version")
 
 
 def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str = "kinematic",
-                   camera: str = "ideal", plant_options: dict | None = None,
+                   camera: str | None = None, plant_options: dict | None = None,
                    progress: bool | None = None, plots: bool = True, *, fmt: str = "png",
                    rerun: str | None = None, report: bool = True) -> ExperimentResult:
     """Run one experiment; writes out/log.csv, out/metrics.json, out/config.toml, figures
-    (``fmt``: png, svg or pdf) and out/report.html; ``rerun``: a .rrd path or "spawn"."""
+    (``fmt``: png, svg or pdf) and out/report.html; ``rerun``: a .rrd path or "spawn";
+    ``camera`` None: :func:`~.factory.default_camera` of the plant (rendered on hardware)."""
+    if camera is None:
+        camera = default_camera(plant)
     config = load_config(name_or_config) if isinstance(name_or_config, str) else copy.deepcopy(name_or_config)
     config = apply_overrides(config, overrides)
     name = config.get("name", str(name_or_config))
@@ -131,6 +134,10 @@ def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str =
         metrics["dead_band_steps"] = len(crossings)  # steps a motor was stepped through a band
         metrics["completed"] = completed
         metrics["error"] = error
+        try:  # the sensor's record at the end of the run (its frame counts)
+            prov = provenance(config, plant, camera, p)
+        except Exception:  # pragma: no cover - the one taken before the run stands
+            pass
         metrics.update(prov)
         checks = evaluate_checks(on_truth(config.get("checks", []), metrics), metrics)
         held = held_check(metrics)  # a grasping plant: was the ball held? (first row)
@@ -192,6 +199,30 @@ def provenance(config: dict, plant: str, camera: str, p=None) -> dict:
         noise = theta if noise == "none" else f"{noise}; {theta}"
     return {"plant": plant, "camera": camera if has_camera else "none", "noise": noise,
             "seed": seed, "version": __version__, "sensing": sensing}
+
+
+def camera_note(metrics: dict) -> str | None:
+    """One console line saying which camera a run's image features came from (None: the
+    experiment has no camera)."""
+    cam, plant = metrics.get("camera"), metrics.get("plant")
+    if not cam or cam == "none":
+        return None
+    sensing = metrics.get("sensing") or {}
+    hardware = plant in ("emulator", "robotiq")
+    state = ("the gripper's measured θ_a (position bytes) and the ball the grasp puts on its "
+             "fingertips") if hardware else "the plant's state"
+    if cam == "ideal":
+        what = f"no image: features synthesised by projecting {state} (3.9)–(3.13)"
+    elif cam == "rendered" and plant == "mujoco":
+        what = "MuJoCo's RGB-D frames of its own state, colour detector"
+    elif cam == "rendered":
+        what = f"numpy-rendered RGB-D frames ({sensing.get('noise', '?')} noise) of {state}, colour detector"
+    else:
+        what = (f"{sensing.get('frames_used', '?')} frames from {sensing.get('source', cam)}"
+                f" ({sensing.get('dropouts', '?')} without a ball), colour detector")
+        if sensing.get("undistort"):
+            what += ", lens distortion removed"
+    return f"camera: {cam} — {what}"
 
 
 def skip_reason(config: dict, plant: str) -> str | None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import bisect
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -32,6 +32,7 @@ from ..measurement import ImageFeatures
 from ..sensors import Scene
 from .detect import BallDetector, Detection
 from .record import Frame, FrameRecorder, Recording
+from .undistort import Undistorter
 
 #: the ``--camera`` kinds (``opencv`` and ``replay`` take an argument after a colon)
 CAMERA_KINDS = ("ideal", "rendered", "replay", "opencv", "realsense", "kinect")
@@ -270,11 +271,16 @@ class SourceCamera:
     """A source + a BallDetector as the plant's camera: ``measure(scene)`` detects the ball in
     the newest frame at ``scene.t`` (held while no new frame came), records it if asked.
 
-    The scene is used only for its time: what is seen comes from the frames."""
+    The scene is used only for its time: what is seen comes from the frames.  ``undistort``
+    (an :class:`~multifinger.vision.undistort.Undistorter`, from ``[camera] dist``) removes
+    the lens distortion before detection; the recorder keeps the frame as the source gave it
+    (a replay with the same [camera] undistorts it again, identically)."""
 
     def __init__(self, source: FrameSource, detector: BallDetector, camera: Camera,
-                 recorder: FrameRecorder | None = None):
+                 recorder: FrameRecorder | None = None, undistort: Undistorter | None = None):
         self.source, self.detector, self.camera, self.recorder = source, detector, camera, recorder
+        self.undistort = undistort
+        self._closed = False
         self.last: tuple[np.ndarray, np.ndarray | None, Detection] | None = None
         self.frames = self.dropouts = 0
         self.frame_time = self.frame_age = float("nan")
@@ -294,8 +300,11 @@ class SourceCamera:
         self.frames += 1
         if self.recorder is not None:
             self.recorder.write(frame)
-        det = self.detector.detect_full(frame.rgb, frame.depth)
-        self.last = (frame.rgb, frame.depth, det)
+        rgb, depth = frame.rgb, frame.depth
+        if self.undistort is not None:
+            rgb, depth = self.undistort(rgb, depth)
+        det = self.detector.detect_full(rgb, depth)
+        self.last = (rgb, depth, det)
         self._features = det.features
         if not det.features.valid:
             self.dropouts += 1
@@ -303,22 +312,32 @@ class SourceCamera:
 
     def describe(self) -> dict[str, Any]:
         """The source and the frame counts."""
-        return {"camera": "source", **self.source.describe(), "frames_used": self.frames,
-                "dropouts": self.dropouts}
+        out = {"camera": "source", **self.source.describe(), "frames_used": self.frames,
+               "dropouts": self.dropouts}
+        if self.undistort is not None and self.undistort.active:
+            out["undistort"] = self.undistort.describe()
+        return out
 
     def close(self) -> None:
-        """Close the source and the recording."""
+        """Close the source and the recording (once; later calls do nothing)."""
+        if self._closed:
+            return
+        self._closed = True
         self.source.close()
         if self.recorder is not None:
             self.recorder.close()
 
 
 def make_source_camera(spec: str, camera: Camera, ball_radius: float, rendered: dict | None = None,
-                       record: str | Path | None = None) -> SourceCamera:
+                       record: str | Path | None = None,
+                       dist: Sequence[float] | None = None) -> SourceCamera:
     """The sensor of a source ``--camera`` value: the detector configured as the rendered
-    camera's (the [rendered] table), so a replayed rendered run detects exactly as it did."""
+    camera's (the [rendered] table), so a replayed rendered run detects exactly as it did;
+    ``dist``: the lens's distortion coefficients (``[camera] dist``), removed from each frame."""
     from .sensor import RenderedCamera
 
     detector = RenderedCamera(camera, ball_radius, **dict(rendered or {})).detector
+    undistort = None if dist is None else Undistorter(camera, dist)  # ConfigError before a device opens
     source = open_source(spec, camera)
-    return SourceCamera(source, detector, camera, None if record is None else FrameRecorder(record))
+    return SourceCamera(source, detector, camera, None if record is None else FrameRecorder(record),
+                        undistort)

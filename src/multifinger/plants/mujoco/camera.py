@@ -73,7 +73,9 @@ class MujocoCamera:
     Depth: MuJoCo's depth buffer linearised with the model's znear/zfar (metres along the
     optical axis, i.e. the z_c a Kinect reports); pixels at the far plane (no geometry) are
     NaN ("no return").  ``last`` keeps the last (bgr, depth, Detection); ``render_wall``
-    the seconds spent rendering (``n_frames`` frames).
+    the seconds spent rendering (``n_frames`` frames); ``frame_sink`` (None, or a callable
+    taking a :class:`~multifinger.vision.record.Frame`) is given every frame :meth:`measure`
+    renders, stamped with the plant's time (``--record-frames``).
     """
 
     def __init__(self, plant_or_xml: Any, camera: Camera, ball_radius: float, color: Any = "red",
@@ -124,6 +126,7 @@ class MujocoCamera:
         self.dropouts = 0
         self.n_frames = 0
         self.render_wall = 0.0
+        self.frame_sink: Any = None
 
     # ------------------------------------------------------------------ model
     def _camera_xml(self, xml: str) -> str:
@@ -177,9 +180,16 @@ class MujocoCamera:
         mujoco.mj_camlight(self.model, self.data)
         return self._render()
 
-    def measure_qpos(self, qpos: np.ndarray) -> ImageFeatures:
-        """ImageFeatures of the ball rendered at joint state ``qpos``."""
+    def measure_qpos(self, qpos: np.ndarray, t: float | None = None) -> ImageFeatures:
+        """ImageFeatures of the ball rendered at joint state ``qpos`` (``t``: the frame's time,
+        for the ``frame_sink``)."""
         bgr, depth = self.render_qpos(qpos)
+        if self.frame_sink is not None:
+            from ...vision.record import Frame
+
+            c = self.camera
+            self.frame_sink(Frame(bgr, depth, float(self.n_frames - 1 if t is None else t),
+                                  (c.fx, c.fy, c.cx, c.cy, self.width, self.height), self.n_frames - 1))
         det = self.detector.detect_full(bgr, depth)
         self.last = (bgr, depth, det)
         if not det.features.valid:
@@ -190,7 +200,7 @@ class MujocoCamera:
         """Render the plant's current state and detect the ball (``scene`` is ignored)."""
         if self.plant is None:
             raise ValueError("MujocoCamera built from an MJCF string: use measure_qpos(qpos)")
-        return self.measure_qpos(self.plant.data.qpos)
+        return self.measure_qpos(self.plant.data.qpos, float(self.plant.t))
 
     def close(self) -> None:
         """Free the renderer (idempotent)."""
