@@ -147,8 +147,9 @@ def test_opencv_refused_for_depth_tasks_before_opening(monkeypatch, capsys, tmp_
 def test_depth_tasks_named():
     tasks = [{"type": "hvs", "name": "h", "rows": [0, 1, 2]}, {"type": "hvs", "name": "p", "rows": [0, 1]},
              {"type": "ibvs", "name": "i", "rows": [0]}, {"type": "ibvs", "name": "z", "rows": [0], "z0": 500.0}]
-    assert sources.depth_tasks(tasks) == ["h", "i"]
-    with pytest.raises(ConfigError, match="h, i"):
+    # every HVS task: HybridVisualTask holds on a frame without depth, whatever its rows
+    assert sources.depth_tasks(tasks) == ["h", "p", "i"]
+    with pytest.raises(ConfigError, match="h, p, i"):
         sources.check_source_tasks("opencv:0", tasks)
     sources.check_source_tasks("realsense", tasks)  # has depth: no refusal
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import bisect
 import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -40,6 +41,8 @@ CAMERA_KINDS = ("ideal", "rendered", "replay", "opencv", "realsense", "kinect")
 RGB_ONLY = ("opencv",)
 
 Intrinsics = tuple[float, float, float, float, int, int]
+#: seconds a device may take to send its first frame (make_source_camera waits for it)
+FIRST_FRAME_TIMEOUT = 5.0
 
 
 def parse_camera(spec: str) -> tuple[str, str | None]:
@@ -57,11 +60,13 @@ def parse_camera(spec: str) -> tuple[str, str | None]:
 
 
 def depth_tasks(tasks: list[dict]) -> list[str]:
-    """Names of the config's [[tasks]] that need a depth image: HVS with its depth row (2),
-    IBVS without a fixed z0 (its interaction matrix uses the measured depth)."""
+    """Names of the config's [[tasks]] that need a depth image: every HVS task (its law (3.35)
+    maps the image error through the measured depth z_c, whatever its rows — a frame without
+    depth is a dropout for it), IBVS without a fixed z0 (its interaction matrix uses the
+    measured depth)."""
     out = []
     for t in tasks:
-        if t.get("type") == "hvs" and 2 in list(t.get("rows", [])):
+        if t.get("type") == "hvs":
             out.append(str(t.get("name")))
         elif t.get("type") == "ibvs" and t.get("z0") is None:
             out.append(str(t.get("name")))
@@ -76,7 +81,7 @@ def check_source_tasks(spec: str, tasks: list[dict]) -> None:
         need = depth_tasks(tasks)
         if need:
             raise ConfigError(f"camera {spec!r} gives no depth, and task(s) {', '.join(need)} need it "
-                              "(HVS depth row, IBVS without z0): use realsense, kinect, rendered or a "
+                              "(HVS, IBVS without z0): use realsense, kinect, rendered or a "
                               "replay with depth")
 
 
@@ -139,6 +144,7 @@ class LiveSource:
         self.error: BaseException | None = None
         self._k = -1
         self._frame: Frame | None = None
+        self._first = threading.Event()  # set by the first frame (or the reader's failure)
         self._thread = threading.Thread(target=self._loop, name=f"camera-{name}", daemon=True)
         self._thread.start()
 
@@ -148,9 +154,21 @@ class LiveSource:
                 img = self._read()
             except Exception as exc:  # reported at the next grab
                 self.error = exc
+                self._first.set()
                 return
             with self._lock:
                 self._latest, self._new = img, True
+            self._first.set()
+
+    def wait_first(self, timeout: float = FIRST_FRAME_TIMEOUT) -> None:
+        """Block until the device has sent its first frame, so that a run starts on an image;
+        a PlantError if it failed first or sent none within ``timeout`` s."""
+        if not self._first.wait(timeout):
+            raise PlantError(f"camera {self.name}: no frame within {timeout:g} s")
+        if self.error is not None and self._latest is None:
+            if isinstance(self.error, PlantError):
+                raise self.error
+            raise PlantError(f"camera {self.name}: {self.error}")
 
     def grab(self, t: float) -> Frame | None:
         """The newest device frame (a new Frame only when the device sent one since); a
@@ -184,14 +202,25 @@ def _intrinsics_of(camera: Camera) -> Intrinsics:
 
 
 def open_opencv(arg: str, camera: Camera) -> LiveSource:
-    """``opencv:N`` (device index) or ``opencv:URL`` — colour only; intrinsics from ``camera``."""
+    """``opencv:N`` (device index) or ``opencv:URL`` — colour only; intrinsics from ``camera``.
+    A video *file* is played at its own frame rate (as a camera would deliver it), not read
+    as fast as it decodes."""
     import cv2
 
     cap = cv2.VideoCapture(int(arg) if arg.isdigit() else arg)
     if not cap.isOpened():
         raise PlantError(f"camera opencv:{arg}: cannot open the device or stream")
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) if Path(arg).is_file() else 0.0
+    period = 1.0 / fps if 0.0 < fps < 1000.0 else 0.0
+    clock: dict[str, float | None] = {"next": None}
 
     def read() -> tuple[np.ndarray, np.ndarray | None]:
+        if period:
+            now = time.perf_counter()
+            nxt = clock["next"]
+            if nxt is not None and nxt > now:
+                time.sleep(nxt - now)
+            clock["next"] = max(now, nxt or now) + period
         ok, img = cap.read()
         if not ok:
             raise PlantError(f"camera opencv:{arg}: no more frames")
@@ -332,12 +361,23 @@ def make_source_camera(spec: str, camera: Camera, ball_radius: float, rendered: 
                        record: str | Path | None = None,
                        dist: Sequence[float] | None = None) -> SourceCamera:
     """The sensor of a source ``--camera`` value: the detector configured as the rendered
-    camera's (the [rendered] table), so a replayed rendered run detects exactly as it did;
+    camera's (the [rendered] table), so a replayed rendered run detects exactly as it did
+    (with a source that gives no depth, ``require_depth`` is off: the tasks it may serve were
+    checked by :func:`check_source_tasks`);
     ``dist``: the lens's distortion coefficients (``[camera] dist``), removed from each frame."""
     from .sensor import RenderedCamera
 
     detector = RenderedCamera(camera, ball_radius, **dict(rendered or {})).detector
     undistort = None if dist is None else Undistorter(camera, dist)  # ConfigError before a device opens
     source = open_source(spec, camera)
+    if not source.has_depth:  # RGB only: [rendered] require_depth would drop every frame
+        detector.require_depth = False
+    wait = getattr(source, "wait_first", None)
+    if wait is not None:  # a device: the run starts on its first frame
+        try:
+            wait()
+        except BaseException:
+            source.close()
+            raise
     return SourceCamera(source, detector, camera, None if record is None else FrameRecorder(record),
                         undistort)
