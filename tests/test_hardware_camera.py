@@ -58,8 +58,8 @@ def test_emulator_sees_rendered_frames_by_default(recorded, capsys):
         uv, _ = cam.project(np.array([float(r[f"truth_ball_{a}"]) for a in "xyz"]))
         err.append(np.hypot(float(r["img_x"]) - uv[0], float(r["img_y"]) - uv[1]))
     # a frame is up to 33 ms older than the read and the ball moves < 1 px in that time;
-    # noise, pixel quantisation and the fingers' occlusion stay well inside 2 px
-    assert max(err) < 2.0, err
+    # noise, pixel quantisation and the fingers' occlusion stay well inside 1 px (measured 0.16)
+    assert max(err) < 1.0, err
     # the fingers moved the ball: the frames show the measured state, not a still image
     xs = [float(r["img_x"]) for r in rows]
     assert max(xs) - min(xs) > 1.0

@@ -10,6 +10,9 @@ None before the first).  Sources, by ``--camera`` value:
 ``kinect``       Kinect v1 through libfreenect's ``freenect``, depth registered to colour;
 ``rendered``     the numpy renderer (:class:`~multifinger.vision.sensor.RenderedCamera`).
 
+A ``[camera] dist`` (OpenCV distortion coefficients) undistorts the frames of every source
+before detection (:mod:`multifinger.vision.undistort`).
+
 Device libraries are imported only when their source is chosen: a missing library is a
 :class:`~multifinger.errors.ConfigError` naming what to install, a missing device a
 :class:`~multifinger.errors.PlantError`.  :class:`SourceCamera` turns any source plus a
