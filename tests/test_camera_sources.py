@@ -322,3 +322,22 @@ def test_camera_dist_reaches_a_replay_sensor(tmp_path):
     built = build_experiment(apply_overrides(load_config("ibvs-planar"), [f"camera.dist={[0.01] * 7}"]))
     with pytest.raises(ConfigError, match="4, 5, 8, 12 or 14"):
         make_plant(built, "kinematic", f"replay:{tmp_path / 'f'}")
+
+
+def test_kinematic_run_releases_a_device_camera(tmp_path):
+    """opencv:FILE on the kinematic plant: the reader thread is stopped when the run ends."""
+    import threading
+
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (640, 480))
+    if not w.isOpened():
+        pytest.skip("no MJPG writer in this OpenCV")
+    img = np.full((480, 640, 3), 30, np.uint8)
+    cv2.circle(img, (325, 270), 60, (0, 0, 220), -1)
+    for _ in range(60):
+        w.write(img)
+    w.release()
+    res = run_experiment("ibvs-planar", tmp_path / "o", overrides=["duration=0.5"], camera=f"opencv:{path}",
+                         progress=False, plots=False, report=False)
+    assert res.completed and res.metrics["sensing"]["frames_used"] >= 1
+    assert not [t for t in threading.enumerate() if t.name.startswith("camera-opencv")]

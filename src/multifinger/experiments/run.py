@@ -125,6 +125,12 @@ def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str =
             p.close()
         except Exception:  # pragma: no cover
             pass
+        try:  # a source camera (a device's reader thread, a recording) is released too
+            close_sensor = getattr(getattr(p, "sensor", None), "close", None)
+            if close_sensor is not None:
+                close_sensor()
+        except Exception:  # pragma: no cover
+            pass
         metrics = compute_metrics(log, built, config)
         metrics.update(extra)
         if "hardware_recording" in config and log.rows:  # a recorded hardware run to predict
