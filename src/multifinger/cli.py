@@ -412,6 +412,16 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's; a ``--camera`` left out becomes the plant's default (rendered on
+        the emulator and the gripper, ideal elsewhere: experiments.factory.default_camera)."""
+        ns, rest = super().parse_known_args(args, namespace)
+        if getattr(ns, "camera", "") is None and hasattr(ns, "plant"):
+            from .experiments.factory import default_camera
+
+            ns.camera = default_camera(ns.plant)
+        return ns, rest
+
 
 def _usage_error(self: argparse.ArgumentParser, message: str) -> NoReturn:
     raise UsageError(f"{message} (see '{self.prog} --help')")
