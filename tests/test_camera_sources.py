@@ -341,3 +341,15 @@ def test_kinematic_run_releases_a_device_camera(tmp_path):
                          progress=False, plots=False, report=False)
     assert res.completed and res.metrics["sensing"]["frames_used"] >= 1
     assert not [t for t in threading.enumerate() if t.name.startswith("camera-opencv")]
+
+
+def test_replay_without_depth_refused_for_depth_tasks(tmp_path):
+    """A recording without depth is as RGB-only as opencv:N: refused for HVS before the run."""
+    cam = Camera()
+    rec = FrameRecorder(tmp_path / "f")
+    rec.write(Frame(np.zeros((480, 640, 3), np.uint8), None, 0.0, (cam.fx, cam.fy, cam.cx, cam.cy, 640, 480), 0))
+    rec.close()
+    with pytest.raises(ConfigError, match="task\\(s\\) hvs need it"):
+        run_experiment("hvs-planar", tmp_path / "o", overrides=["duration=0.2"], camera=f"replay:{tmp_path / 'f'}",
+                       progress=False, plots=False, report=False)
+    sources.check_source_tasks(f"replay:{tmp_path / 'f'}", [{"type": "ibvs", "name": "i", "rows": [0], "z0": 500.0}])

@@ -77,10 +77,15 @@ def depth_tasks(tasks: list[dict]) -> list[str]:
 
 
 def check_source_tasks(spec: str, tasks: list[dict]) -> None:
-    """Refuse (ConfigError) an RGB-only source for tasks that need depth — before any
-    device is opened."""
-    kind, _ = parse_camera(spec)
-    if kind in RGB_ONLY:
+    """Refuse (ConfigError) an RGB-only source — ``opencv:*``, or a recording without depth —
+    for tasks that need depth, before any device is opened."""
+    kind, arg = parse_camera(spec)
+    rgb_only = kind in RGB_ONLY
+    if kind == "replay":
+        assert arg is not None
+        rec = Recording(arg)  # reads frames.csv only
+        rgb_only = not (rec.rows[0]["depth"] or rec.rows[0]["depth_exact"])
+    if rgb_only:
         need = depth_tasks(tasks)
         if need:
             raise ConfigError(f"camera {spec!r} gives no depth, and task(s) {', '.join(need)} need it "
