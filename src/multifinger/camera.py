@@ -1,5 +1,6 @@
 """Pinhole camera (3.1–3.2), depth recovery (3.5, 3.7), interaction matrices Ω_z (3.36),
-Ω_v (3.44) and the camera-motion terms of (3.13)–(3.14).
+Ω_v (3.44), the camera-motion terms of (3.13)–(3.14) and a camera moving relative to the
+palm (:class:`CameraMotion`, thesis future work iv).
 
 Frames: p_c = R_cp p_o + r_cp maps palm-frame points to the camera frame (3.9); image
 coordinates (x_v, y_v) are in pixels.
@@ -12,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._checks import as_matrix, as_vector, positive
-from .spatial import skew
+from .spatial import axis_angle, skew
 
 #: The author's Kinect RGB calibration (fα_x, fα_y, x_v0, y_v0) in px, 640×480.
 KINECT_RGB = (515.0882, 516.8755, 316.0346, 269.9951)
@@ -140,10 +141,85 @@ def camera_point_velocity(R_cp, p_o, p_o_dot, omega_cp=None, r_cp_dot=None) -> n
     return v
 
 
+def camera_motion_term(R_cp, p_o, omega_cp, r_cp_dot) -> np.ndarray:
+    """Q(ω_cp)·R_cp·p_o + ṙ_cp: the camera-frame velocity of the palm point p_o that the
+    camera's own motion causes — the bracket of (3.35) and (3.43) without R_cp J_Po θ̇_a."""
+    R = as_matrix(R_cp, (3, 3), "R_cp")
+    w = as_vector(omega_cp, 3, "omega_cp")
+    return np.cross(w, R @ as_vector(p_o, 3, "p_o")) + as_vector(r_cp_dot, 3, "r_cp_dot")
+
+
 def camera_angular_velocity(R_cp, omega_o, omega_cp=None) -> np.ndarray:
     """ω_c = R_cp ω_o + ω_cp (3.11, 3.14)."""
     w = as_matrix(R_cp, (3, 3), "R_cp") @ as_vector(omega_o, 3, "omega_o")
     return w if omega_cp is None else w + as_vector(omega_cp, 3, "omega_cp")
+
+
+@dataclass(frozen=True)
+class CameraMotion:
+    """A camera moving relative to the palm (a swaying tripod; future work iv), closed form.
+
+    The optical centre, in the palm frame, swings c(t) = c_0 + a·sin(ω t + φ) (``amplitude``
+    a in m, palm axes); the camera turns about its own centre by θ(t) = θ_a·sin(ω_r t + φ_r)
+    about ``rot_axis`` k (camera axes): R_cp(t) = exp(θ(t)·Q(k))·R_cp0, r_cp(t) = −R_cp(t)·c(t)
+    (3.9), with (R_cp0, c_0 = −R_cp0ᵀ r_cp0) the ``base`` camera's pose (the pose at t = 0
+    when both phases are 0).  Rates (3.12): ω_cp = θ̇·k (camera frame), ṙ_cp = −Q(ω_cp)·R_cp·c
+    − R_cp·ċ."""
+
+    base: Camera
+    amplitude: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    omega: float = 0.0
+    phase: float = 0.0
+    rot_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
+    rot_amplitude: float = 0.0
+    rot_omega: float = 0.0
+    rot_phase: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "amplitude", as_vector(self.amplitude, 3, "camera motion amplitude"))
+        k = as_vector(self.rot_axis, 3, "camera motion rot_axis")
+        if not np.linalg.norm(k) > 0:
+            raise ValueError("camera motion rot_axis must be non-zero")
+        object.__setattr__(self, "rot_axis", k / np.linalg.norm(k))
+        for name in ("omega", "phase", "rot_amplitude", "rot_omega", "rot_phase"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v):
+                raise ValueError(f"camera motion {name} must be finite, got {v!r}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def center0(self) -> np.ndarray:
+        """c_0: the base camera's optical centre in the palm frame (m)."""
+        return -self.base.R_cp.T @ self.base.r_cp
+
+    def _theta(self, t: float) -> tuple[float, float]:
+        a = self.rot_omega * float(t) + self.rot_phase
+        return self.rot_amplitude * np.sin(a), self.rot_amplitude * self.rot_omega * np.cos(a)
+
+    def _centre(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        a = self.omega * float(t) + self.phase
+        return self.center0 + self.amplitude * np.sin(a), self.amplitude * self.omega * np.cos(a)
+
+    def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(R_cp(t), r_cp(t)) (3.9)."""
+        th, _ = self._theta(t)
+        R = axis_angle(self.rot_axis, th) @ self.base.R_cp
+        c, _ = self._centre(t)
+        return R, -R @ c
+
+    def rates(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(ω_cp(t), ṙ_cp(t)): Ṙ_cp = Q(ω_cp) R_cp (3.12) and the derivative of r_cp."""
+        _, thd = self._theta(t)
+        w = thd * self.rot_axis
+        R, _ = self.pose(t)
+        c, cd = self._centre(t)
+        return w, -np.cross(w, R @ c) - R @ cd
+
+    def camera_at(self, t: float) -> Camera:
+        """The base camera (its intrinsics) at the pose of time t."""
+        R, r = self.pose(t)
+        b = self.base
+        return Camera(b.fx, b.fy, b.cx, b.cy, b.width, b.height, R, r)
 
 
 # ------------------------------------------------------------------ N cameras at once

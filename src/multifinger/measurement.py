@@ -12,6 +12,27 @@ import numpy as np
 
 
 @dataclass(frozen=True)
+class CameraPose:
+    """The camera's pose relative to the palm in one frame and its rates (3.9, 3.12):
+    p_c = R_cp·p + r_cp, Ṙ_cp = Q(ω_cp)·R_cp (ω_cp in the camera frame, rad/s), ṙ_cp (m/s).
+
+    ``t`` is the frame's capture time (s); ``source`` says where it came from (``"marker"``:
+    the palm marker's pose estimated in the frame, rates by finite differences of successive
+    estimates; ``"true"``: the known camera motion, as an ideal camera reports it).
+    ``valid`` is False when this frame gave no estimate (the last valid one is repeated
+    with ``reason`` saying why)."""
+
+    R_cp: np.ndarray
+    r_cp: np.ndarray
+    omega_cp: np.ndarray
+    r_cp_dot: np.ndarray
+    t: float = 0.0
+    source: str = "true"
+    valid: bool = True
+    reason: str = ""
+
+
+@dataclass(frozen=True)
 class ImageFeatures:
     """What a camera reports about the tracked ball.
 
@@ -19,7 +40,9 @@ class ImageFeatures:
     centre, NaN when the sensor gives none).  ``valid`` is False when the detector did not
     find the ball; ``reason`` then says why (e.g. ``"no blob"``, ``"several blobs"``).
     ``occlusion`` is the share of the ball's outline hidden (by fingers, ∈ [0, 1]) when the
-    detector measured it, NaN when not (e.g. an ideal camera).
+    detector measured it, NaN when not (e.g. an ideal camera).  ``camera_pose`` is the
+    camera's pose relative to the palm in the same frame (:class:`CameraPose`) when the
+    camera moves (``[camera_motion]``), else None (the fixed R_cp, r_cp of the config).
     """
 
     centroid: np.ndarray
@@ -28,6 +51,7 @@ class ImageFeatures:
     valid: bool = True
     reason: str = ""
     occlusion: float = float("nan")
+    camera_pose: CameraPose | None = None
 
     @staticmethod
     def invalid(reason: str) -> ImageFeatures:

@@ -345,6 +345,8 @@ def start_tasks(tasks: Sequence[Task[Any]], cfgs: Configurations, meas: Any, h: 
         elif isinstance(task, ObjectTask):
             bt = _Object(task, none, gain, failures, odo)
         elif isinstance(task, (HybridVisualTask, ImageVisualTask)):
+            if task.moving_camera:
+                raise TypeError(f"task {task.name!r} has moving_camera: it has no batched form")
             im = meas.image
             if im is None:
                 raise ValueError(f"task '{task.name}' needs a valid image at start (no camera in this plant)")

@@ -28,7 +28,7 @@ class Stacked:
     J_s: np.ndarray
     error: np.ndarray
     feedforward: np.ndarray
-    rhs: np.ndarray  # ξ̇_d + Λ ξ̃ (zero rows for held visual tasks)
+    rhs: np.ndarray  # ξ̇_d − drift + Λ ξ̃ (zero rows for held visual tasks)
     labels: list[str]
     slices: dict[str, slice]  # task name -> slice of rows
     states: dict[str, np.ndarray]  # task name -> ξ (NaN while held)
@@ -61,6 +61,9 @@ def build(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: 
             xd = task.target(t, ts.reference)
             e = xd - xi
             f = task.feedforward(t, ts.reference)
+            d = task.drift(cfg, meas, ts.memory)  # a moving camera's term of (3.35)/(3.43)
+            if d is not None:
+                f = f - d
             b = f + ts.gain @ e
         Js.append(J)
         err.append(e)

@@ -15,7 +15,10 @@ reference, the effective gain, the task's memory, its dropouts) is the run's
 :class:`~multifinger.control.state.TaskState`, made by :meth:`Task.start`.
 
 Visual tasks read the ball's image features from ``Measurement.image`` only (never the
-plant's ground truth).  When the image is invalid they hold: their rows ask for zero
+plant's ground truth).  With ``moving_camera`` they also read the camera's pose and rates
+(``ImageFeatures.camera_pose``) and use the full (3.35)/(3.43): R_cp of the frame in the
+Jacobian, and the camera-motion term S·Ω·(Q(ω_cp)·R_cp·p_o + ṙ_cp) as the task's
+:meth:`Task.drift`, which the solver subtracts from ξ̇_d.  When the image is invalid they hold: their rows ask for zero
 velocity (ξ̇_d + Λξ̃ := 0) with the last valid Jacobian, so prehension keeps running.
 """
 
@@ -29,9 +32,9 @@ from typing import Any, ClassVar, Generic, TypeVar, cast
 import numpy as np
 
 from .._checks import spd_gain
-from ..camera import Camera, depth_from_area
+from ..camera import Camera, camera_motion_term, depth_from_area
 from ..grasp import Grasp
-from ..measurement import ImageFeatures, Measurement
+from ..measurement import CameraPose, ImageFeatures, Measurement
 from ..model.hand import Configuration
 from ..spatial import R_to_euler, integrate_rotation
 from .references import Constant, Reference
@@ -119,6 +122,13 @@ class Task(ABC, Generic[M]):
     def valid(self, meas: Measurement) -> bool:
         """False when the measurement cannot drive this task (only tasks with ``may_hold``)."""
         return True
+
+    def drift(self, cfg: Configuration, meas: Measurement, memory: M) -> np.ndarray | None:
+        """The part of ξ̇ that u does not drive (ξ̇ = J u + drift), known from the
+        measurement, or None (every task but a visual one with a moving camera: the
+        S·Ω·(Q(ω_cp) R_cp p_o + ṙ_cp) of (3.35), (3.43)).  The solver uses
+        u = J_s^† (ξ̇_d − drift + Λ ξ̃)."""
+        return None
 
     def holds(self, meas: Measurement) -> bool:
         """True when the task's rows ask for zero velocity this step (a dropout)."""
@@ -337,16 +347,20 @@ V = TypeVar("V", bound=VisualMemory)
 
 
 class _VisualTask(Task[V], Generic[V]):
-    """Shared machinery of HVS and IBVS: measurement validity and hold-on-dropout."""
+    """Shared machinery of HVS and IBVS: measurement validity, hold-on-dropout and, with
+    ``moving_camera``, the camera's per-frame pose and the camera-motion term of (3.35)/(3.43)."""
 
     kind: ClassVar[str] = ""
     may_hold = True
 
     def __init__(self, name: str, estimate: GraspEstimate, camera: Camera, rows: Sequence[int],
-                 gain: Any, reference: Reference | None):
+                 gain: Any, reference: Reference | None, moving_camera: bool = False):
         self.name = name
         self.estimate = estimate
         self.camera = camera
+        if not isinstance(moving_camera, (bool, np.bool_)):
+            raise ValueError(f"task '{name}': moving_camera must be true or false, got {moving_camera!r}")
+        self.moving_camera = bool(moving_camera)
         self.rows = [int(r) for r in rows]
         if any(not 0 <= r < 3 for r in self.rows):
             raise ValueError(f"{self.kind} rows must be in 0..2, got {self.rows}")
@@ -375,6 +389,29 @@ class _VisualTask(Task[V], Generic[V]):
             memory.image = self._checked(meas.image)
         return memory.image
 
+    def camera_pose(self, im: ImageFeatures) -> CameraPose:
+        """The camera's pose and rates for these features: the frame's own
+        (``moving_camera``), else the fixed R_cp, r_cp of :attr:`camera` at rest (3.37, 3.45)."""
+        if not self.moving_camera:
+            z = np.zeros(3)
+            return CameraPose(self.camera.R_cp, self.camera.r_cp, z, z, source="fixed")
+        if im.camera_pose is None:
+            raise ValueError(f"task '{self.name}' has moving_camera but its image features carry no camera "
+                             "pose (a [camera_motion] table gives the sensor one)")
+        return im.camera_pose
+
+    def _R_cp(self, im: ImageFeatures) -> np.ndarray:
+        return self.camera_pose(im).R_cp if self.moving_camera else self.camera.R_cp
+
+    def _drift(self, Om: np.ndarray, im: ImageFeatures, cfg: Configuration,
+               memory: VisualMemory) -> np.ndarray | None:
+        """S·Ω·(Q(ω_cp)·R_cp·p_o + ṙ_cp) (3.35, 3.43), p_o the controller's estimate."""
+        if not self.moving_camera:
+            return None
+        pose = self.camera_pose(im)
+        v = camera_motion_term(pose.R_cp, memory.odometry.p_o(cfg), pose.omega_cp, pose.r_cp_dot)
+        return (Om @ v)[self.rows]
+
 
 class HybridVisualTask(_VisualTask[VisualMemory]):
     """HVS (3.34–3.41): ξ_z = S_z [x_v, y_v, ln z_c], J = S_z Ω_z R_cp J_Po.
@@ -386,9 +423,9 @@ class HybridVisualTask(_VisualTask[VisualMemory]):
 
     def __init__(self, name: str, estimate: GraspEstimate, camera: Camera,
                  rows: Sequence[int] = (0, 1, 2), gain: Any = 1.0,
-                 reference: Reference | None = None):
+                 reference: Reference | None = None, moving_camera: bool = False):
         self.labels = [["xv", "yv", "lnz"][r] for r in rows]
-        super().__init__(name, estimate, camera, rows, gain, reference)
+        super().__init__(name, estimate, camera, rows, gain, reference, moving_camera)
 
     def valid(self, meas: Measurement) -> bool:
         """HVS needs a depth too: features without a finite, positive depth are a dropout."""
@@ -432,7 +469,14 @@ class HybridVisualTask(_VisualTask[VisualMemory]):
     def jacobian(self, cfg: Configuration, meas: Measurement, memory: VisualMemory) -> np.ndarray:
         im = self._features(meas, memory)
         Om = self.camera.Omega_z(im.centroid, im.depth)
-        return (Om @ self.camera.R_cp @ memory.odometry.J_Po(cfg))[self.rows]
+        return (Om @ self._R_cp(im) @ memory.odometry.J_Po(cfg))[self.rows]
+
+    def drift(self, cfg: Configuration, meas: Measurement, memory: VisualMemory) -> np.ndarray | None:
+        """S_z Ω_z (Q(ω_cp) R_cp p_o + ṙ_cp) of (3.35) (moving_camera), else None."""
+        if not self.moving_camera:
+            return None
+        im = self._features(meas, memory)
+        return self._drift(self.camera.Omega_z(im.centroid, im.depth), im, cfg, memory)
 
 
 class ImageVisualTask(_VisualTask[IBVSMemory]):
@@ -444,9 +488,10 @@ class ImageVisualTask(_VisualTask[IBVSMemory]):
 
     def __init__(self, name: str, estimate: GraspEstimate, camera: Camera,
                  rows: Sequence[int] = (0, 1, 2), gain: Any = 1.0,
-                 reference: Reference | None = None, z0: float | None = None):
+                 reference: Reference | None = None, z0: float | None = None,
+                 moving_camera: bool = False):
         self.labels = [["xv", "yv", "av"][r] for r in rows]
-        super().__init__(name, estimate, camera, rows, gain, reference)
+        super().__init__(name, estimate, camera, rows, gain, reference, moving_camera)
         self.z0 = z0
 
     def new_memory(self, cfg: Configuration, meas: Measurement, run: RunState) -> IBVSMemory:
@@ -475,4 +520,12 @@ class ImageVisualTask(_VisualTask[IBVSMemory]):
     def jacobian(self, cfg: Configuration, meas: Measurement, memory: IBVSMemory) -> np.ndarray:
         im = self._features(meas, memory)
         Om = self.camera.Omega_v(im.centroid, im.area, self.depth(im.area, memory))
-        return (Om @ self.camera.R_cp @ memory.odometry.J_Po(cfg))[self.rows]
+        return (Om @ self._R_cp(im) @ memory.odometry.J_Po(cfg))[self.rows]
+
+    def drift(self, cfg: Configuration, meas: Measurement, memory: IBVSMemory) -> np.ndarray | None:
+        """S_v Ω_v (Q(ω_cp) R_cp p_o + ṙ_cp) of (3.43) (moving_camera), else None."""
+        if not self.moving_camera:
+            return None
+        im = self._features(meas, memory)
+        Om = self.camera.Omega_v(im.centroid, im.area, self.depth(im.area, memory))
+        return self._drift(Om, im, cfg, memory)

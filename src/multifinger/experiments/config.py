@@ -33,6 +33,8 @@ EXPERIMENTS = (
     "hvs-depth",
     "ibvs-planar",
     "ibvs-area",
+    "hvs-moving-camera",
+    "hvs-moving-camera-fixed",
     "hand12-ellipse",
     "hand12-segment",
     "hand12-recorded",
@@ -257,6 +259,21 @@ CAMERA_KEYS: dict[str, Kind] = {
     "sigma_px": number(0.0), "sigma_area": number(0.0), "sigma_depth": number(0.0), "file": string,
     # OpenCV distortion coefficients (k1, k2, p1, p2[, k3, ...]): removed from device/replay frames
     "dist": vector((4, 14))}
+#: [camera_motion]: a camera moving relative to the palm (camera.CameraMotion): the optical
+#: centre's sinusoid (amplitude in mm, palm axes), a rotation about its own centre (rot_axis in
+#: camera axes, rot_amplitude in rad); how the controller learns the pose (``pose``: "auto" = the
+#: palm marker's pose per rendered frame, the true motion with --camera ideal; "true"; "marker"),
+#: the marker's [camera_motion.marker] and the rate estimate's window (frames)
+CAMERA_MOTION_KEYS: dict[str, Kind] = {
+    "amplitude": vector(3), "omega": number(), "phase": number(), "rot_axis": vector(3),
+    "rot_amplitude": number(), "rot_omega": number(), "rot_phase": number(),
+    "pose": choice("auto", "true", "marker"), "marker": table, "rate_window": integer}
+#: [camera_motion.marker]: the ArUco marker fixed on the palm (vision.markerpose.PalmMarker):
+#: dictionary, id, side length (mm), quiet-zone width (a fraction of the side), its pose in
+#: the palm frame (p = R_pm·m + r_pm, r_pm in mm)
+MARKER_KEYS: dict[str, Kind] = {
+    "dictionary": string, "id": integer, "length": number(0.0, strict=True), "quiet": number(0.0),
+    "R_pm": matrix(3, 3), "r_pm": vector(3)}
 _BGR = vector(3)
 #: [rendered] options: the fields of vision.render.RenderOptions (applied over the Kinect preset)
 RENDER_OPTION_KEYS: dict[str, Kind] = {
@@ -288,7 +305,7 @@ RENDERED_KEYS: dict[str, Kind] = {
 TASK_KEYS: dict[str, Kind] = {
     "type": choice(*TASK_TYPES), "name": string, "rows": _rows, "gain": _gain,
     "tol": number(0.0, strict=True), "settle": number(0.0), "reference": table,
-    "z0": number(0.0, strict=True),
+    "z0": number(0.0, strict=True), "moving_camera": boolean,
     # the internal-force task (control/force.py): K (N/m), the null-space projection
     "stiffness": number(0.0, strict=True), "project": boolean}
 REFERENCE_KEYS: dict[str, Kind] = {
@@ -325,7 +342,7 @@ ROOT_KEYS: dict[str, Kind] = {
     "rendered": table, "tasks": lambda v: None if isinstance(v, list) and v else "a non-empty list of tables",
     "checks": lambda v: None if isinstance(v, list) else "a list of tables",
     "run": table, "recording": table, "pregrasp": table, "hardware_recording": table,
-    "identify": table}
+    "identify": table, "camera_motion": table}
 
 
 def validate_plant(d: dict, where: str = "plant") -> dict:
@@ -394,6 +411,17 @@ def load_camera_file(path, where: str = "camera.file") -> dict:
         raise ConfigError(f"{where}: {str(path)!r} names another camera file")
     _check_table(cam, f"{path}:camera", CAMERA_KEYS)
     return cam
+
+
+def validate_camera_motion(d: dict, where: str = "camera_motion") -> dict:
+    """[camera_motion]: the camera's sinusoidal sway and turn relative to the palm, how its
+    pose is known, the palm marker ([camera_motion.marker]) and the rate window (≥ 2 frames)."""
+    _check_table(d, where, CAMERA_MOTION_KEYS)
+    if "marker" in d:
+        _check_table(d["marker"], _path(where, "marker"), MARKER_KEYS)
+    if "rate_window" in d and not d["rate_window"] >= 2:
+        raise ConfigError(f"config key {_path(where, 'rate_window')!r} must be ≥ 2 frames, got {d['rate_window']}")
+    return d
 
 
 def validate_rendered(d: dict, where: str = "rendered") -> dict:
@@ -550,7 +578,7 @@ TABLES: dict[str, Callable[[dict, str], dict]] = {
     "object": validate_object, "camera": validate_camera, "rendered": validate_rendered,
     "run": validate_run, "recording": validate_recording, "pregrasp": validate_pregrasp,
     "hardware_recording": validate_hardware_recording,
-    "identify": validate_identify,
+    "identify": validate_identify, "camera_motion": validate_camera_motion,
 }
 
 
@@ -567,7 +595,8 @@ OPTIONAL_KEYS = {
     "task": set(TASK_KEYS), "reference": set(REFERENCE_KEYS), "checks": set(CHECK_KEYS),
     "run": set(RUN_KEYS), "recording": set(RECORDING_KEYS), "pregrasp": set(PREGRASP_KEYS),
     "hardware_recording": set(HARDWARE_RECORDING_KEYS),
-    "identify": set(IDENTIFY_KEYS),
+    "identify": set(IDENTIFY_KEYS), "camera_motion": set(CAMERA_MOTION_KEYS),
+    "camera_motion.marker": set(MARKER_KEYS),
 }
 
 

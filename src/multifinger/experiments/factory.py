@@ -65,6 +65,19 @@ def default_camera(plant: str) -> str:
     return "rendered" if plant in RENDERED_BY_DEFAULT else "ideal"
 
 
+def make_camera_motion(c: dict, camera: camera_mod.Camera) -> camera_mod.CameraMotion:
+    """The camera motion of a [camera_motion] table about ``camera``'s pose (amplitude in mm,
+    angles in rad, rates in rad/s)."""
+    try:
+        return camera_mod.CameraMotion(
+            camera, amplitude=np.asarray(c.get("amplitude", [0.0, 0.0, 0.0]), float) * MM,
+            omega=c.get("omega", 0.0), phase=c.get("phase", 0.0),
+            rot_axis=c.get("rot_axis", [0.0, 1.0, 0.0]), rot_amplitude=c.get("rot_amplitude", 0.0),
+            rot_omega=c.get("rot_omega", 0.0), rot_phase=c.get("rot_phase", 0.0))
+    except ValueError as exc:
+        raise ConfigError(f"[camera_motion]: {exc}") from None
+
+
 @dataclass
 class Built:
     """An experiment ready to run: ``theta_a0`` is the ad-hoc grasp (or the given start);
@@ -83,6 +96,7 @@ class Built:
     h: float
     theta_open: np.ndarray | None = None
     start_references: dict[str, refs.Reference] | None = None
+    camera_motion: camera_mod.CameraMotion | None = None
 
 
 def open_fingers(hand: HandModel, theta_grasp: np.ndarray,
@@ -138,6 +152,11 @@ def build_experiment(config: dict) -> Built:
         theta_a0 = np.asarray(config["initial"]["theta_a"], dtype=float)
         hand.check_theta_a(theta_a0)
     cam = make_camera(config["camera"]) if "camera" in config else None
+    motion = None
+    if "camera_motion" in config:
+        if cam is None:
+            raise ConfigError("a [camera_motion] table needs a [camera] table (the pose it moves about)")
+        motion = make_camera_motion(config["camera_motion"], cam)
     tasks = [force_setup.force_task(t, f"tasks.{t['name']}", estimate, normals)
              if t["type"] == "internal-force" else make_task(t, f"tasks.{t['name']}", hand, estimate, cam, theta_a0)
              for t in config["tasks"]]
@@ -152,7 +171,8 @@ def build_experiment(config: dict) -> Built:
         # ξ_rd: "the initial relative positions, obtained when the object was grasped"
         start_refs = {task.name: refs.Constant(cfg_grasp.p_r[task.rows]) for task in tasks
                       if isinstance(task, RelativeTask) and task.reference is None}
-    return Built(config, hand, tasks, theta_a0, grasp, ball, cam, duration, h, theta_open, start_refs)
+    return Built(config, hand, tasks, theta_a0, grasp, ball, cam, duration, h, theta_open, start_refs,
+                 motion)
 
 
 def starts_open(built: Built, kind: str) -> bool:
@@ -197,11 +217,12 @@ def make_task(t: dict, where: str, hand: HandModel, estimate: GraspEstimate | No
         # depth rows of HVS are given in mm in the config
         scale = np.array([1.0, 1.0, MM if typ == "hvs" else 1.0])[rows]
         ref = _scaled_reference(ref_spec, len(rows), scale, f"{where}.reference")
+    moving = bool(t.get("moving_camera", False))
     if typ == "hvs":
-        return HybridVisualTask(name, estimate, cam, rows, gain, ref)
+        return HybridVisualTask(name, estimate, cam, rows, gain, ref, moving_camera=moving)
     z0 = t.get("z0")
     return ImageVisualTask(name, estimate, cam, rows, gain, ref,
-                           z0=None if z0 is None else float(z0) * MM)
+                           z0=None if z0 is None else float(z0) * MM, moving_camera=moving)
 
 
 def _per_row(spec: dict, key: str, dim: int, where: str) -> np.ndarray:
@@ -276,12 +297,16 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
             except ImportError as exc:  # pragma: no cover
                 raise ConfigError(f"--camera rendered needs the vision extra (opencv): {exc}") from exc
             sensor = RenderedCamera(built.camera, built.ball["radius"], **built.config.get("rendered", {}))
+            if built.camera_motion is not None:
+                _move_rendered(sensor, built)
             if record is not None:
                 from ..vision.record import FrameRecorder
 
                 recorder = FrameRecorder(record)
                 sensor.frame_sink = recorder.write
         elif camera != "ideal":  # a frame source: replay, opencv, realsense, kinect
+            if built.camera_motion is not None:
+                raise ConfigError(f"a [camera_motion] runs on --camera rendered or ideal, not {camera!r}")
             from ..vision import sources
 
             sources.check_source_tasks(camera, built.config["tasks"])  # before a device opens
@@ -292,9 +317,13 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
             from ..sensors import IdealCamera
 
             cc = built.config.get("camera", {})
+            if built.camera_motion is not None and built.config["camera_motion"].get("pose") == "marker":
+                raise ConfigError("camera_motion.pose = 'marker' needs frames to find the marker in "
+                                  "(--camera rendered); --camera ideal knows the true motion")
             sensor = IdealCamera(built.camera, sigma_px=cc.get("sigma_px", 0.0),
                                  sigma_area=cc.get("sigma_area", 0.0),
-                                 sigma_depth=cc.get("sigma_depth", 0.0) * MM)
+                                 sigma_depth=cc.get("sigma_depth", 0.0) * MM,
+                                 motion=built.camera_motion)
     if kind == "kinematic":
         from ..hardware.bytemap import RESYNC_TOL
         from ..plants.kinematic import GraspedObject, HeldBall, KinematicPlant
@@ -346,6 +375,9 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
         from ..plants import mujoco as mj
 
         rendered = camera == "rendered" and built.camera is not None
+        if rendered and built.camera_motion is not None:
+            raise ConfigError("a [camera_motion] on the MuJoCo plant runs with --camera ideal only "
+                              "(MuJoCo's renderer draws no palm marker)")
         if built.ball is None and built.camera is not None:  # nothing for a camera to see
             raise ConfigError("the MuJoCo plant has no ball without an [object] table: "
                               "a [camera] needs one")
@@ -375,6 +407,23 @@ def _close_sensor(sensor: Any) -> None:
     close = getattr(sensor, "close", None)
     if close is not None:
         close()
+
+
+def _move_rendered(sensor: Any, built: Built) -> None:
+    """Make a rendered camera move (built.camera_motion), draw the palm marker and, unless
+    ``camera_motion.pose = "true"``, estimate the pose from it in every frame."""
+    from ..vision.markerpose import MarkerPoseTracker, PalmMarker
+
+    mc = built.config["camera_motion"]
+    try:
+        marker = PalmMarker.from_config(mc.get("marker", {}))
+    except ValueError as exc:
+        raise ConfigError(f"[camera_motion.marker]: {exc}") from None
+    tracker = None
+    if mc.get("pose", "auto") != "true":
+        assert built.camera is not None
+        tracker = MarkerPoseTracker(marker, built.camera, window=int(mc.get("rate_window", 3)))
+    sensor.set_motion(built.camera_motion, marker, tracker)
 
 
 class _ModelObject:

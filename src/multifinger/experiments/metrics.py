@@ -121,7 +121,7 @@ def compute_metrics(log: Log, built, config: dict) -> dict:
             v = log.column(f"{task.name}_valid")
             m["dropouts"] = int(np.sum(v == 0))
         if P_true is not None:
-            true = _true_state(task, P_true, built)
+            true = _true_state(task, P_true, built, t)
             if true is not None:
                 Et = Xd - true
                 mt: dict[str, Any] = {"tol": tol}
@@ -156,9 +156,10 @@ def compute_metrics(log: Log, built, config: dict) -> dict:
     return out
 
 
-def _true_state(task, P_true: np.ndarray, built) -> np.ndarray | None:
+def _true_state(task, P_true: np.ndarray, built, t: np.ndarray | None = None) -> np.ndarray | None:
     """The task state of the true ball (samples × rows, SI like the log), or None when the
-    task has no ball state (finger, relative tasks) or the camera/ball is unknown."""
+    task has no ball state (finger, relative tasks) or the camera/ball is unknown; with a
+    moving camera (``built.camera_motion``) seen by the true camera at each sample's time."""
     if isinstance(task, ObjectTask):
         return P_true[:, task.rows]
     if not isinstance(task, (HybridVisualTask, ImageVisualTask)):
@@ -168,8 +169,11 @@ def _true_state(task, P_true: np.ndarray, built) -> np.ndarray | None:
     if cam is None or not ball:
         return None
     S = np.full((len(P_true), 3), np.nan)
+    motion = getattr(built, "camera_motion", None)
     for k, p in enumerate(P_true):
         try:
+            if motion is not None and t is not None:
+                cam = motion.camera_at(float(t[k]))
             c, a, z = cam.sphere_image(p, ball["radius"])
         except ValueError:  # the true ball is not in front of the camera
             continue

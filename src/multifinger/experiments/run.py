@@ -235,13 +235,16 @@ def skip_reason(config: dict, plant: str) -> str | None:
     """Why an experiment cannot run on ``plant`` (None: it can): a replay of the author's
     kinematic simulation runs on the kinematic plant only, the prediction of a recorded
     hardware run needs the gripper's actuator model (kinematic plant, emulator, the gripper),
-    which MuJoCo's joint servos are not; the emulator and the real gripper are a Robotiq 3F."""
+    which MuJoCo's joint servos are not; the emulator and the real gripper are a Robotiq 3F;
+    a moving camera ([camera_motion]) is not modelled on MuJoCo."""
     if plant == "kinematic":
         return None
     if "recording" in config:
         return "kinematic-only"
     if plant == "mujoco" and "hardware_recording" in config:
         return "kinematic/emulator only (the recorded gripper's actuator model)"
+    if plant == "mujoco" and "camera_motion" in config:
+        return "not on MuJoCo (its renderer draws no palm marker for the moving camera's pose)"
     if plant in ("emulator", "robotiq") and config.get("hand") != "robotiq3f":
         return f"Robotiq 3F only (this is {config.get('hand')})"
     return None

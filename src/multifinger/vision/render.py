@@ -19,6 +19,12 @@ Conventions
   primitive's image (computed from the sphere's image conic), which keeps a VGA frame
   within a few milliseconds.
 
+A :class:`~multifinger.vision.markerpose.PalmMarker` (``RenderOptions.marker``) is drawn as a
+textured square fixed on the palm (the printed ArUco marker and its white quiet zone),
+occluded like any other primitive, its texture area-averaged over ``marker_supersample``²
+sub-samples per pixel so its edges land sub-pixel (the pose of a moving camera is estimated
+from it, vision/markerpose.py).
+
 Sensor effects (all off by default; :meth:`RenderOptions.kinect` turns on Kinect-like
 values): Gaussian RGB noise of σ ``rgb_noise`` grey levels, depth noise σ_z =
 ``depth_noise_k``·z², depth quantisation of the disparity 1/z with step ``depth_step_k`` (so the depth step is
@@ -98,6 +104,8 @@ class RenderOptions:
     fresh_noise: bool = False  # True: new RGB noise every frame (slower); False: noise bank
     seed: int | None = 0
     distractors: tuple = ()  # Distractor objects (or dicts of their fields) drawn with the scene
+    marker: Any = None  # a vision.markerpose.PalmMarker fixed on the palm (drawn, supersampled), or None
+    marker_supersample: int = 6  # sub-samples per pixel side of the marker's texture (area-averaged)
 
     def __post_init__(self):
         if self.finger_radius <= 0:
@@ -112,6 +120,8 @@ class RenderOptions:
         if not self.max_depth > self.min_depth:
             raise ValueError(f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})")
         self.distractors = tuple(d if isinstance(d, Distractor) else Distractor(**d) for d in self.distractors)
+        if int(self.marker_supersample) < 1:
+            raise ValueError(f"marker_supersample must be an integer ≥ 1, got {self.marker_supersample}")
         if self.depth_size is not None:
             w, h = (int(x) for x in self.depth_size)
             if w < 1 or h < 1:
@@ -221,6 +231,20 @@ def ray_disc(dx, dy, c, r, n):
     ex, ey, ez = dx * t - c[0], dy * t - c[1], t - c[2]
     inside = ex * ex + ey * ey + ez * ez <= r * r
     return np.where(inside & (t > 0), t, np.inf)
+
+
+def ray_quad(dx, dy, c, ex, ey, half):
+    """Depth of the hit of rays (dx, dy, 1) with the square (centre c, in-plane unit axes ex,
+    ey, half side ``half``); +inf where missed."""
+    n = np.cross(ex, ey)
+    den = dx * n[0] + dy * n[1] + n[2]
+    ok = np.abs(den) > 1e-12
+    t = np.where(ok, (c @ n) / np.where(ok, den, 1.0), np.inf)
+    ex_, ey_, ez_ = dx * t - c[0], dy * t - c[1], t - c[2]
+    u = ex_ * ex[0] + ey_ * ex[1] + ez_ * ex[2]
+    v = ex_ * ey[0] + ey_ * ey[1] + ez_ * ey[2]
+    inside = (np.abs(u) <= half) & (np.abs(v) <= half)
+    return np.where(ok & inside & (t > 0), t, np.inf)
 
 
 def ray_box(dx, dy, c, Rb, hs):
@@ -339,6 +363,15 @@ class Renderer:
                 params = (dc, Rb, hs)
             if box is not None:
                 prims.append(_Prim(f"extra:{d.kind}:{j}", params, box))
+        mk = self.options.marker
+        if mk is not None:
+            mc = R @ mk.r_pm + t
+            Rm = R @ mk.R_pm  # marker → camera
+            half = 0.5 * mk.side
+            corners = [mc + half * (sx * Rm[:, 0] + sy * Rm[:, 1]) for sx in (-1, 1) for sy in (-1, 1)]
+            box = _corner_bbox(cam, corners)
+            if box is not None:
+                prims.append(_Prim("marker", (mc, Rm[:, 0].copy(), Rm[:, 1].copy(), half), box))
         rf = self.options.finger_radius
         for pts in (scene.finger_points or []) if self.options.fingers else []:
             P = np.asarray(pts, float).reshape(-1, 3) @ R.T + t
@@ -373,11 +406,15 @@ class Renderer:
             return ray_disc(dx, dy, *prim.params)
         if prim.kind.startswith("extra:box"):
             return ray_box(dx, dy, *prim.params)
+        if prim.kind == "marker":
+            return ray_quad(dx, dy, *prim.params)
         a, b, r = prim.params
         return ray_capsule(dx, dy, a, b, r)
 
     def _colour(self, prim: _Prim):
         o = self.options
+        if prim.kind == "marker":
+            return (255, 255, 255)  # the printed texture is looked up in _shade
         if prim.kind == "ball":
             return o.ball_bgr
         if prim.kind.startswith("extra:"):
@@ -387,6 +424,8 @@ class Renderer:
     def _shade(self, prim: _Prim, z, dx, dy, base):
         """Colours (n, 3) float of ``prim`` at the hits (1-D arrays z, dx, dy): Lambert with
         the light at the camera, mixed ``shading`` : (1 − shading) with the flat colour."""
+        if prim.kind == "marker":
+            return self._marker_grey(prim, z * dx, z * dy, z)
         k = self.options.shading
         col = np.asarray(base, float)
         if k == 0:
@@ -413,6 +452,50 @@ class Renderer:
         v = -P / (np.linalg.norm(P, axis=-1, keepdims=True) + 1e-18)
         lam = np.clip(np.sum(n * v, -1), 0, 1)
         return col * ((1 - k) + k * lam)[..., None]
+
+    _TEX_PX = 480
+
+    def _marker_grey(self, prim: _Prim, X, Y, Z):
+        """BGR (…, 3) float of the printed marker at camera-frame points (X, Y, Z) on its
+        plane (nearest texel of a 480-px texture; points off the square: the background)."""
+        mk = self.options.marker
+        c, ex, ey, half = prim.params
+        u = (X - c[0]) * ex[0] + (Y - c[1]) * ex[1] + (Z - c[2]) * ex[2]
+        v = (X - c[0]) * ey[0] + (Y - c[1]) * ey[1] + (Z - c[2]) * ey[2]
+        tex = mk.texture(self._TEX_PX)
+        S = tex.shape[0]
+        col = np.floor((u / (2 * half) + 0.5) * S).astype(np.int64)
+        row = np.floor((0.5 - v / (2 * half)) * S).astype(np.int64)
+        inside = (col >= 0) & (col < S) & (row >= 0) & (row < S)
+        g = np.where(inside, tex[np.clip(row, 0, S - 1), np.clip(col, 0, S - 1)], 0).astype(float)
+        out = np.repeat(g[..., None], 3, axis=-1)
+        bg = np.asarray(self.options.background_bgr, float)
+        out[~inside] = bg
+        return out
+
+    def _marker_box(self, prim: _Prim, cam: Camera) -> np.ndarray:
+        """The marker's colours (h, w, 3) uint8 over its pixel box, area-averaged from
+        ss×ss sub-samples (``marker_supersample``): the printed texture warped through the
+        plane's homography at ss× resolution, then box-filtered down — a camera pixel
+        integrates the black square's edges, so they land to a small fraction of a pixel."""
+        mk = self.options.marker
+        ss = int(self.options.marker_supersample)
+        c, ex, ey, half = prim.params
+        u0, v0, u1, v1 = prim.box
+        tex = mk.texture(self._TEX_PX)
+        T = tex.shape[0]
+        side = 2.0 * half
+        # texel (col, row) → plane (u, v): centres at integer texel coordinates, row 0 at +y
+        A = np.array([[side / T, 0.0, (0.5 / T - 0.5) * side], [0.0, -side / T, (0.5 - 0.5 / T) * side],
+                      [0.0, 0.0, 1.0]])
+        K = np.array([[cam.fx * ss, 0.0, ss * (cam.cx - u0 + 0.5) - 0.5],
+                      [0.0, cam.fy * ss, ss * (cam.cy - v0 + 0.5) - 0.5], [0.0, 0.0, 1.0]])
+        H = K @ np.column_stack([ex, ey, c]) @ A
+        bgr = cv2.cvtColor(tex, cv2.COLOR_GRAY2BGR)
+        bg = tuple(float(x) for x in self.options.background_bgr)
+        big = cv2.warpPerspective(bgr, H, ((u1 - u0) * ss, (v1 - v0) * ss), flags=cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=bg)
+        return cv2.resize(big, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA) if ss > 1 else big
 
     def render(self, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         """(rgb uint8 H×W×3 BGR, depth float32 H'×W' in m with NaN = no return)."""
@@ -459,9 +542,12 @@ class Renderer:
             sel = idx[win] == i
             if not sel.any():
                 continue
-            dx, dy = _rays(cam, p.box)
-            dxs, dys = np.broadcast_arrays(dx, dy)
-            col = self._shade(p, z[win][sel], dxs[sel], dys[sel], self._colour(p))
+            if p.kind == "marker":
+                col = self._marker_box(p, cam)[sel]
+            else:
+                dx, dy = _rays(cam, p.box)
+                dxs, dys = np.broadcast_arrays(dx, dy)
+                col = self._shade(p, z[win][sel], dxs[sel], dys[sel], self._colour(p))
             rgb[v0:v1, u0:u1][sel] = np.clip(np.rint(col), 0, 255).astype(np.uint8)
         if int(o.antialias) > 1:
             self._antialias(rgb[ub[1]:ub[3], ub[0]:ub[2]], idx, prims, int(o.antialias), (U0, V0))

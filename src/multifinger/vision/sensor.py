@@ -21,17 +21,21 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..camera import Camera
-from ..measurement import ImageFeatures
+from ..camera import Camera, CameraMotion
+from ..measurement import CameraPose, ImageFeatures
 from ..sensors import Scene
 from .detect import BallDetector, Detection, HSVRange
 from .noise import FrameClock, KinectNoise, make_noise
 from .record import Frame
-from .render import RED, Renderer, RenderOptions
+from .render import RED, Renderer, RenderOptions, scaled_camera
+
+if TYPE_CHECKING:
+    from .markerpose import MarkerPoseTracker, PalmMarker
 
 #: default BGR fill used for each named detector colour
 FILLS: dict[str, tuple[int, int, int]] = {"red": RED, "green": (40, 190, 40), "blue": (200, 60, 30),
@@ -179,6 +183,30 @@ class RenderedCamera:
         self._scenes: deque[Scene] = deque(maxlen=8)
         self._frame_k: int | None = None
         self._features: ImageFeatures | None = None
+        self.motion: CameraMotion | None = None
+        self.pose_tracker: MarkerPoseTracker | None = None
+
+    def set_motion(self, motion: CameraMotion, marker: PalmMarker | None = None,
+                   tracker: MarkerPoseTracker | None = None) -> None:
+        """Move the camera relative to the palm (future work iv): every frame is rendered
+        from ``motion``'s pose at its capture time, with ``marker`` drawn on the palm; the
+        features carry the pose ``tracker`` estimates from the frame (``CameraPose(source=
+        "marker")``), or the true pose and rates without a tracker."""
+        o = self.options
+        self.options = replace(o, marker=marker) if marker is not None else o
+        base = motion.base
+        cam = Camera(base.fx, base.fy, base.cx, base.cy, base.width, base.height, base.R_cp, base.r_cp)
+        self.renderer = Renderer(cam, self.options)  # its own camera: the task's stays at rest
+        self.motion, self.pose_tracker = motion, tracker
+
+    def _pose_at(self, t_f: float) -> None:
+        assert self.motion is not None
+        R, r = self.motion.pose(t_f)
+        rc = self.renderer
+        rc.camera.R_cp, rc.camera.r_cp = R, r
+        if rc.depth_camera is not rc.camera:
+            dc = rc.depth_camera
+            rc.depth_camera = scaled_camera(rc.camera, dc.width, dc.height)
 
     def describe(self) -> dict:
         """The sensing set-up: camera kind, noise model (its parameters), seed, frame rate."""
@@ -186,7 +214,9 @@ class RenderedCamera:
                 "noise_params": None if self.noise is None else self.noise.describe(),
                 "frame_rate": None if self.clock is None else self.clock.rate,
                 "frame_phase": None if self.clock is None else self.clock.phase,
-                "fingers": bool(self.options.fingers)}
+                "fingers": bool(self.options.fingers),
+                **({} if self.motion is None else
+                   {"camera_pose": "true" if self.pose_tracker is None else "marker"})}
 
     def _scene_at(self, t: float) -> Scene:
         hist = list(self._scenes)
@@ -222,6 +252,8 @@ class RenderedCamera:
         return feats
 
     def _capture(self, scene: Scene, t_f: float) -> ImageFeatures:
+        if self.motion is not None:
+            self._pose_at(t_f)
         try:
             rgb, depth = self.renderer.render(scene)
         except ValueError as exc:
@@ -234,4 +266,12 @@ class RenderedCamera:
                                   self.frames - 1))
         det = self.detector.detect_full(rgb, depth)
         self.last = (rgb, depth, det)
-        return det.features
+        if self.motion is None:
+            return det.features
+        pose: CameraPose | None
+        if self.pose_tracker is None:  # the true pose and rates of the frame
+            w, rd = self.motion.rates(t_f)
+            pose = CameraPose(self.renderer.camera.R_cp, self.renderer.camera.r_cp, w, rd, t_f, "true")
+        else:
+            pose = self.pose_tracker.update(rgb, t_f)
+        return replace(det.features, camera_pose=pose)
