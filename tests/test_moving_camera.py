@@ -85,12 +85,13 @@ def _started(name="hvs-moving-camera", overrides=()):
     return built, plant, meas, task, run
 
 
-def test_hvs_drift_is_the_rate_of_the_true_ball_image():
+@pytest.mark.parametrize("kind", ["hvs", "ibvs"])
+def test_visual_drift_is_the_rate_of_the_true_ball_image(kind):
     """The task's drift (what the solver subtracts from ξ̇_d) is d x_v/dt of the held ball
-    through the true moving camera at rest fingers, by central differences; the fixed law
-    has none."""
-    built, _plant, meas, task, run = _started()
-    assert task.moving_camera
+    through the true moving camera at rest fingers, by central differences, for HVS (3.35)
+    and IBVS (3.43); the fixed law has none."""
+    built, _plant, meas, task, run = _started(overrides=[f"tasks.hvs.type={kind}"])
+    assert task.moving_camera and task.kind == kind.upper()
     cfg = built.hand.configuration(meas.theta_a)
     st = run.of(task)
     d = task.drift(cfg, meas, st.memory)

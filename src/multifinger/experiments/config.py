@@ -35,6 +35,7 @@ EXPERIMENTS = (
     "ibvs-area",
     "hvs-moving-camera",
     "hvs-moving-camera-fixed",
+    "ibvs-moving-camera",
     "hand12-ellipse",
     "hand12-segment",
     "hand12-recorded",
