@@ -161,17 +161,22 @@ def test_marker_pose_tracks_the_rendered_camera_trajectory():
     assert rate_rms < 0.2 * amp
 
 
-def test_experiment_passes_and_fixed_law_degrades(tmp_path):
-    """hvs-moving-camera meets its HVS bounds on the truth; the fixed-camera law on the same
-    motion leaves the 3 px bound, with at least 4× the moving law's error."""
+@pytest.mark.parametrize("name, fixed, task", [
+    ("hvs-moving-camera", ("hvs-moving-camera-fixed", []), "hvs"),
+    ("ibvs-moving-camera", ("ibvs-moving-camera", ["tasks.ibvs.moving_camera=false"]), "ibvs")])
+def test_experiment_passes_and_fixed_law_degrades(tmp_path, name, fixed, task):
+    """The moving-camera experiment meets its bounds on the truth (the real ball through the
+    true moving camera); the fixed-camera law on the same motion leaves the 3 px bound,
+    with at least 4× the moving law's error."""
     over = ["duration=15.0"]
-    mov = run_experiment("hvs-moving-camera", tmp_path / "m", overrides=over, plots=False, report=False)
-    fix = run_experiment("hvs-moving-camera-fixed", tmp_path / "f", overrides=over, plots=False, report=False)
+    mov = run_experiment(name, tmp_path / "m", overrides=over, plots=False, report=False)
+    fix = run_experiment(fixed[0], tmp_path / "f", overrides=over + fixed[1], plots=False, report=False)
     assert all(c["pass"] for c in mov.checks), mov.checks
-    assert all(c["pass"] for c in fix.checks), fix.checks  # its check: the error exceeds 3 px
-    em = json.loads((mov.out / "metrics.json").read_text())["tasks"]["hvs"]["truth"]["max_err_after_settle"]
-    ef = json.loads((fix.out / "metrics.json").read_text())["tasks"]["hvs"]["truth"]["max_err_after_settle"]
-    print(f"true x_v error after settle: moving-camera law {em:.2f} px, fixed-camera law {ef:.2f} px")
+    if fixed[0] == "hvs-moving-camera-fixed":
+        assert all(c["pass"] for c in fix.checks), fix.checks  # its check: the error exceeds 3 px
+    em = json.loads((mov.out / "metrics.json").read_text())["tasks"][task]["truth"]["max_err_after_settle"]
+    ef = json.loads((fix.out / "metrics.json").read_text())["tasks"][task]["truth"]["max_err_after_settle"]
+    print(f"{name}: true x_v error after settle: moving-camera law {em:.2f} px, fixed-camera law {ef:.2f} px")
     assert ef > 3.0 > em and ef > 4.0 * em
 
 
