@@ -284,6 +284,7 @@ RENDER_OPTION_KEYS: dict[str, Kind] = {
     "rgb_noise": number(0.0), "depth_noise_k": number(0.0), "depth_step_k": number(0.0),
     "min_depth": number(0.0), "max_depth": number(0.0), "depth_size": vector(2),
     "fresh_noise": boolean, "seed": integer,
+    "marker": table, "marker_supersample": integer,  # a palm marker (PalmMarker fields, m) drawn
     "distractors": lambda v: None if isinstance(v, list) and all(isinstance(d, dict) for d in v)
     else "a list of tables (vision.render.Distractor fields)"}
 #: RenderedCamera / MujocoCamera arguments: color, options, require_depth, and the

@@ -104,7 +104,7 @@ class RenderOptions:
     fresh_noise: bool = False  # True: new RGB noise every frame (slower); False: noise bank
     seed: int | None = 0
     distractors: tuple = ()  # Distractor objects (or dicts of their fields) drawn with the scene
-    marker: Any = None  # a vision.markerpose.PalmMarker fixed on the palm (drawn, supersampled), or None
+    marker: Any = None  # a vision.markerpose.PalmMarker (or a dict of its fields, m) on the palm, or None
     marker_supersample: int = 6  # sub-samples per pixel side of the marker's texture (area-averaged)
 
     def __post_init__(self):
@@ -120,6 +120,10 @@ class RenderOptions:
         if not self.max_depth > self.min_depth:
             raise ValueError(f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})")
         self.distractors = tuple(d if isinstance(d, Distractor) else Distractor(**d) for d in self.distractors)
+        if isinstance(self.marker, dict):  # a [rendered.options] marker table (SI units)
+            from .markerpose import PalmMarker
+
+            self.marker = PalmMarker(**self.marker)
         if int(self.marker_supersample) < 1:
             raise ValueError(f"marker_supersample must be an integer ≥ 1, got {self.marker_supersample}")
         if self.depth_size is not None:
