@@ -189,3 +189,16 @@ def test_rendered_run_estimates_its_pose_from_the_marker(tmp_path):
     assert m["tasks"]["hvs"]["dropouts"] == 0
     assert m["tasks"]["hvs"]["truth"]["max_err_after_settle"] < 3.0
     assert res.completed
+
+
+def test_fixed_twin_runs_the_same_rig_and_motion():
+    """hvs-moving-camera-fixed differs from hvs-moving-camera only in the law (and its
+    name, title and checks): the same plant, camera, motion, marker, reference and gains."""
+    a, b = load_config("hvs-moving-camera"), load_config("hvs-moving-camera-fixed")
+    for key in set(a) | set(b):
+        if key in ("name", "title", "checks", "tasks"):
+            continue
+        assert a.get(key) == b.get(key), key
+    ta, tb = ({k: v for k, v in t.items() if k != "moving_camera"} for t in (a["tasks"][0], b["tasks"][0]))
+    assert ta == tb and a["tasks"][1:] == b["tasks"][1:]
+    assert a["tasks"][0]["moving_camera"] and not b["tasks"][0]["moving_camera"]
