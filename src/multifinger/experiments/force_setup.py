@@ -11,13 +11,17 @@ closing each finger until its fingertip touches the surface (the ball's routine,
 model), ``reference`` (the grip force g(t), N, one component; default: the grip at t = 0),
 ``project`` (default true; false: the naive squeeze without the null-space projection).
 
-``[plant]`` (MuJoCo plant only): ``force`` (force bytes rFRA..C: one or three),
+``[plant]`` (MuJoCo plant): ``force`` (force bytes rFRA..C: one or three),
 ``grasp_force`` (bytes of the grasp acquisition), ``physics`` (a table of MuJoCo plant
-options, e.g. ``{kp = 300, kv = 2}``).
+options, e.g. ``{kp = 300, kv = 2}``).  On the emulator and the gripper an experiment with
+an internal-force task sends ``force`` (one byte) as rFRA..C, and the emulator stops the
+fingers on the grasped object (:func:`grasped_contact`); ``grasp_force`` and ``physics``
+are MuJoCo's only.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -112,4 +116,42 @@ def plant_options(pc: dict[str, Any]) -> dict[str, Any]:
     for k in ("force", "grasp_force"):
         if k in pc:
             out[k] = pc[k]
+    return out
+
+
+def grasped_contact(hand: Any, grasp: Grasp, shape: ObjectShape) -> Callable[[np.ndarray], np.ndarray]:
+    """The emulator's contact model of a grasped object (θ_a (4,) → touching (3,) of A, B, C):
+    the object follows the rigid part of the fingertip motion — its centre is the grasp's
+    estimate from the fingertips, ``grasp.object_position`` (mean of p_k − R_po r_ko) — and
+    finger k touches it when its fingertip is inside (signed distance ≤ 0).  Squeezing the
+    object stops a finger at its surface; moving it with the object task does not."""
+    Rt = np.asarray(grasp.R_po, dtype=float).T
+
+    def touching(theta_a: np.ndarray) -> np.ndarray:
+        P = hand.configuration(np.asarray(theta_a, dtype=float), policy="clip").fingertip_positions
+        c = grasp.object_position(P)
+        return np.asarray(shape.sdf((P - c) @ Rt.T) <= 0.0)[:3]
+
+    return touching
+
+
+def hardware_options(config: dict[str, Any], hand: Any, grasp: Grasp | None,
+                     ball: dict[str, Any] | None, kind: str) -> dict[str, Any]:
+    """Options of the emulator or gripper plant for an experiment with an internal-force
+    task: ``force`` (the [plant] force byte, rFRA..C) and, on the emulator, ``object``
+    (:func:`grasped_contact`), so that the fingers stall on the object and report gCU*
+    and gDT* = 2 (docs/force.md §1).  Empty for every other experiment."""
+    if not any(t.get("type") == "internal-force" for t in config.get("tasks", [])):
+        return {}
+    out: dict[str, Any] = {}
+    pc = config.get("plant", {})
+    if "force" in pc:
+        b = np.atleast_1d(np.asarray(pc["force"]))
+        if b.size not in (1, 3) or np.any(b != b[0]):
+            raise ConfigError(f"plant.force: the {kind} plant sends one force byte to the "
+                              f"three fingers, got {pc['force']!r}")
+        out["force"] = int(b[0])
+    if kind == "emulator" and grasp is not None and ball is not None:
+        shape = ball.get("shape") or ObjectShape("sphere", radius=float(ball["radius"]))
+        out["object"] = grasped_contact(hand, grasp, shape)
     return out

@@ -103,6 +103,13 @@ class Robotiq3F:
         return cls(t, **kw)
 
     @property
+    def force_bytes(self) -> R.Quad:
+        """rFRA, rFRB, rFRC, rFRS the gripper holds: the last command written (queued for
+        the next FC23 transaction in FC23 mode); what :func:`..force_model.estimate_force`
+        takes with gCU* and gDT* (docs/force.md §1)."""
+        return self.cmd.force
+
+    @property
     def stats(self) -> LinkStats:
         """The link's counters."""
         return self.t.stats

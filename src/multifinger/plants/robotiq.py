@@ -1,8 +1,9 @@
 """Hardware plant: the Robotiq 3F gripper (or its emulator) behind the :class:`Plant` seam.
 
 ``read()`` keeps the loop period (sleep until the next tick; overruns counted), reads the
-status and returns θ_a from the position bytes; ``command(u)`` turns motor velocities into
-position/speed requests (:meth:`Robotiq3F.velocity_command`).  With ``fc23=True`` the command
+status and returns θ_a from the position bytes, with the grip estimate of gCU*, rFR* and
+gDT* as ``Measurement.forces`` (:func:`~multifinger.hardware.force_model.sensed_forces`);
+``command(u)`` turns motor velocities into position/speed requests (:meth:`Robotiq3F.velocity_command`).  With ``fc23=True`` the command
 is held and sent at the next tick in the same FC23 transaction that reads the status (one
 transaction per cycle, one period of actuation delay).  On a gripper fault, a loss of
 activation or a communication failure the fingers are stopped and :class:`PlantError` is
@@ -29,6 +30,7 @@ from ..hardware import registers as R
 from ..hardware.address import parse_hostport
 from ..hardware.bytemap import THETA_MAX, THETA_MIN, check_vec4
 from ..hardware.driver import GripperFault, Robotiq3F
+from ..hardware.force_model import sensed_forces
 from ..hardware.registers import Command
 from .base import Measurement, PlantError
 
@@ -229,7 +231,8 @@ class RobotiqPlant:
 
     # -- Plant protocol
     def read(self) -> Measurement:
-        """Wait for the next tick, read the status; θ_a from the position bytes (§4.1)."""
+        """Wait for the next tick, read the status; θ_a from the position bytes (§4.1), the
+        grip forces estimated from the currents and force bytes (docs/force.md §1)."""
         if self._closed:
             raise PlantError("Robotiq plant is closed")
         tick, lost = self._wait_tick()
@@ -271,7 +274,9 @@ class RobotiqPlant:
             "retries": d.retries,
             "stale_discarded": d.stale_discarded,
         }
-        return Measurement(t=t, theta_a=st.theta_a, truth=truth)
+        # the grip estimate from gCUA..C, rFRA..C and gDTA..C (docs/force.md §1)
+        forces = sensed_forces(st.current[:3], self.driver.force_bytes[:3], st.object_status[:3])
+        return Measurement(t=t, theta_a=st.theta_a, truth=truth, forces=forces)
 
     def command(self, u: np.ndarray) -> None:
         """Send the driver's velocity command for ``u`` (held for the next FC23 if enabled)."""
