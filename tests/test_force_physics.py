@@ -132,8 +132,17 @@ def test_force_experiment_regulates_the_grip(tmp_path):
                          overrides=["duration=8.0", "tasks.force.settle=3.0"], plots=False,
                          progress=False)
     by = {c["metric"]: c for c in res.checks}
-    assert by["force.max_err_after_settle"]["pass"], by["force.max_err_after_settle"]
+    # scored on the physics' measured grips (truth_grip_k), not on the controller's state
+    assert "force.max_err_after_settle" not in by
+    assert by["force.truth.max_err_after_settle"]["pass"], by["force.truth.max_err_after_settle"]
     assert by["grasp.held"]["pass"] and by["grasp.force.within_limit"]["pass"]
+    # oracle: the reference's mean normal force is g = 20 N (its definition), so the physics'
+    # per-finger grips average to 20 N within the ±2 N of the issue after the settle
+    log = res.log
+    assert log is not None
+    t = log.column("t")
+    grips = np.column_stack([log.column(f"truth_grip_{k}") for k in (1, 2, 3)])
+    assert np.all(np.abs(grips[t >= 3.0].mean(axis=1) - 20.0) < 2.0)
     g = res.metrics["grasp"]
     lim = g["force"]["limit_N"]
     assert all(15.0 <= v <= 60.0 for v in lim)

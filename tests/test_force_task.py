@@ -157,3 +157,23 @@ def test_current_sensing_takes_the_grip_along_the_model_normals(thesis_grasp):
     s_full = task.state(cfg, Measurement(0.0, th, forces=full), task.start(cfg, Measurement(0.0, th, forces=full)).memory)
     s_mags = task.state(cfg, Measurement(0.0, th, forces=mags), task.start(cfg, Measurement(0.0, th, forces=mags)).memory)
     assert np.allclose(s_full, s_mags)
+
+
+def test_true_state_of_measured_grips_is_the_edge_tensions(thesis_grasp):
+    # the metrics score the physics' per-finger grips: an internal force built by hand from
+    # edge tensions t (each pair pressed along the line between its contacts) has grips
+    # n_k · f_k, and the task's true state of those grips is t again
+    _, _, grasp, _ = thesis_grasp
+    task = InternalForceTask("force", GraspEstimate(grasp), grip=Constant([20.0]))
+    r = grasp.r_ko @ grasp.R_po.T
+    n = -r / np.linalg.norm(r, axis=1)[:, None]
+    for t in ([10.0, 5.0, 5.0], [3.0, 12.0, 1.0]):
+        f = np.zeros((3, 3))
+        for tij, (i, j) in zip(t, ((0, 1), (0, 2), (1, 2)), strict=True):
+            d = (r[j] - r[i]) / np.linalg.norm(r[j] - r[i])
+            f[i] += tij * d
+            f[j] -= tij * d
+        grips = np.einsum("kj,kj->k", n, f)
+        assert np.allclose(task.true_state(grips[None, :])[0], t, atol=1e-9)
+    naive = InternalForceTask("force", GraspEstimate(grasp), grip=Constant([20.0]), project=False)
+    assert np.allclose(naive.true_state([[1.0, 2.0, 3.0]]), [[1.0, 2.0, 3.0]])

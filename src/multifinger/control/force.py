@@ -245,6 +245,19 @@ class InternalForceTask(Task[ForceMemory]):
             f = internal_projector(r) @ f
         return float(np.mean(normal_rows(nrm) @ f))
 
+    def true_state(self, grips: ArrayLike) -> np.ndarray:
+        """The task state of forces measured outside the controller (samples × dim): each
+        finger's grip g_k (samples × n, N, e.g. the physics' contact normal forces) taken as
+        an internal force along the model normals, in the task's coordinates — the edge
+        tensions t with D_n E t = g (least squares), or g itself without the projection."""
+        G = np.atleast_2d(np.asarray(grips, dtype=float))
+        if not self.project:
+            return G
+        grasp = self.estimate.grasp
+        r, nrm = grasp.r_ko @ grasp.R_po.T, self.normals_o @ grasp.R_po.T
+        M = normal_rows(nrm) @ edge_basis(r)
+        return np.asarray(G @ np.linalg.pinv(M).T, dtype=float)
+
     # ------------------------------------------------------------------ Task hooks
     def valid(self, meas: Measurement) -> bool:
         f = meas.forces

@@ -27,13 +27,16 @@ from typing import Any
 CONTROLLERS = ("kinematic", "kinematic-15N", "force")
 
 
-def margin_run(controller: str, mu: float, mass: float, T: float, out: Path) -> dict[str, Any]:
+def margin_run(controller: str, mu: float, mass: float, T: float, out: Path,
+               grip: float | None = None) -> dict[str, Any]:
     """One tracking run through the grasp-margin study's :func:`~multifinger.physics_study.
-    tracking_run`: the plant's grasp metrics (held, lost_at, forces, friction used)."""
+    tracking_run`: the plant's grasp metrics (held, lost_at, forces, friction used).
+    ``grip``: the force controller's grip reference (N; default the experiment's 20 N)."""
     from ..physics_study import study_overrides, tracking_run
     from .runner import apply_overrides, load_config, run_experiment
 
-    sub = out / f"{controller}_mu{mu:g}_m{mass:g}"
+    sub = out / f"{controller}_mu{mu:g}_m{mass:g}" if grip is None or controller != "force" \
+        else out / f"{controller}{grip:g}N_mu{mu:g}_m{mass:g}"
     if controller == "kinematic":
         m = tracking_run(mu=mu, mass=mass, T=T, out=sub)
     elif controller == "kinematic-15N":  # the force experiment's plant under the thesis's law
@@ -43,6 +46,8 @@ def margin_run(controller: str, mu: float, mass: float, T: float, out: Path) -> 
     else:  # no prehension task to set λ_r on: the study's overrides of μ, mass and T only
         cfg = load_config("object-tracking-force")
         cfg = apply_overrides(cfg, study_overrides(cfg, mu=mu, mass=mass, T=T))
+        if grip is not None:
+            cfg = apply_overrides(cfg, {"tasks.force.reference.b": [float(grip)]})
         m = run_experiment(cfg, sub, plant="mujoco", plots=False, progress=False).metrics
     g = m.get("grasp") or {}
     nf = g.get("normal_force") or {}
@@ -53,14 +58,15 @@ def margin_run(controller: str, mu: float, mass: float, T: float, out: Path) -> 
 
 
 def sweep(mus: list[float], masses: list[float], T: float, out: Path,
-          controllers: tuple[str, ...] = CONTROLLERS, log: Any = None) -> list[dict[str, Any]]:
+          controllers: tuple[str, ...] = CONTROLLERS, log: Any = None,
+          grip: float | None = None) -> list[dict[str, Any]]:
     """Every controller at every (μ, mass); a crashed run is recorded with its error."""
     rows = []
     for mass in masses:
         for mu in mus:
             for c in controllers:
                 try:
-                    r = margin_run(c, mu, mass, T, out)
+                    r = margin_run(c, mu, mass, T, out, grip=grip)
                 except Exception as exc:  # noqa: BLE001 - a crashed run is a row, not the end
                     r = {"controller": c, "mu": mu, "mass": mass, "held": None,
                          "error": f"{type(exc).__name__}: {exc}"}
@@ -104,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mass", type=float, nargs="+", default=[0.05, 0.2, 0.5])
     ap.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS))
     ap.add_argument("-T", "--duration", type=float, default=20.0)
+    ap.add_argument("--grip", type=float, default=None,
+                    help="the force controller's grip reference, N (default the experiment's)")
     ap.add_argument("-o", "--out", default="study-force-margin")
     a = ap.parse_args(argv)
     try:
@@ -113,8 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows = sweep(a.mu, a.mass, a.duration, out, tuple(a.controllers), log=print)
-    (out / "force_margin.json").write_text(json.dumps({"duration": a.duration, "rows": rows}, indent=1))
+    rows = sweep(a.mu, a.mass, a.duration, out, tuple(a.controllers), log=print, grip=a.grip)
+    (out / "force_margin.json").write_text(json.dumps({"duration": a.duration, "grip": a.grip,
+                                                       "rows": rows}, indent=1))
     print(table(rows, a.duration))
     print(f"wrote {out}/force_margin.json ({time.perf_counter() - t0:.0f} s)")
     return 1 if any(r["held"] is None for r in rows) else 0
