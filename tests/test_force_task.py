@@ -159,21 +159,26 @@ def test_current_sensing_takes_the_grip_along_the_model_normals(thesis_grasp):
     assert np.allclose(s_full, s_mags)
 
 
-def test_true_state_of_measured_grips_is_the_edge_tensions(thesis_grasp):
+def test_truth_rows_compare_measured_grips_with_what_the_reference_asks(thesis_grasp):
     # the metrics score the physics' per-finger grips: an internal force built by hand from
-    # edge tensions t (each pair pressed along the line between its contacts) has grips
-    # n_k · f_k, and the task's true state of those grips is t again
+    # edge tensions t (each pair pressed along the line between its contacts) asks finger k
+    # for the normal force n_k · f_k, computed here by hand
     _, _, grasp, _ = thesis_grasp
     task = InternalForceTask("force", GraspEstimate(grasp), grip=Constant([20.0]))
     r = grasp.r_ko @ grasp.R_po.T
     n = -r / np.linalg.norm(r, axis=1)[:, None]
-    for t in ([10.0, 5.0, 5.0], [3.0, 12.0, 1.0]):
+    T = np.array([[10.0, 5.0, 5.0], [3.0, 12.0, 1.0]])
+    want = []
+    for t in T:
         f = np.zeros((3, 3))
         for tij, (i, j) in zip(t, ((0, 1), (0, 2), (1, 2)), strict=True):
             d = (r[j] - r[i]) / np.linalg.norm(r[j] - r[i])
             f[i] += tij * d
             f[j] -= tij * d
-        grips = np.einsum("kj,kj->k", n, f)
-        assert np.allclose(task.true_state(grips[None, :])[0], t, atol=1e-9)
+        want.append(np.einsum("kj,kj->k", n, f))
+    grips = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    ref, true = task.truth_rows(T, grips)
+    assert np.allclose(ref, want, atol=1e-9) and np.array_equal(true, grips)
     naive = InternalForceTask("force", GraspEstimate(grasp), grip=Constant([20.0]), project=False)
-    assert np.allclose(naive.true_state([[1.0, 2.0, 3.0]]), [[1.0, 2.0, 3.0]])
+    ref, true = naive.truth_rows(T, grips)
+    assert np.array_equal(ref, T) and np.array_equal(true, grips)

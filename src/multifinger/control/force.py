@@ -245,18 +245,21 @@ class InternalForceTask(Task[ForceMemory]):
             f = internal_projector(r) @ f
         return float(np.mean(normal_rows(nrm) @ f))
 
-    def true_state(self, grips: ArrayLike) -> np.ndarray:
-        """The task state of forces measured outside the controller (samples × dim): each
-        finger's grip g_k (samples × n, N, e.g. the physics' contact normal forces) taken as
-        an internal force along the model normals, in the task's coordinates — the edge
-        tensions t with D_n E t = g (least squares), or g itself without the projection."""
+    def truth_rows(self, reference: ArrayLike, grips: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(reference, true) in per-finger normal force (N, samples × n) for scoring against
+        forces measured outside the controller: each finger's grip g_k (e.g. the physics'
+        contact normal forces) against the normal force the reference ξ_fd (samples × dim)
+        asks of it, D_n E ξ_fd (ξ_fd itself without the projection).  Normal forces observe
+        every squeeze, also where magnitudes cannot give the edge tensions back (two fingers
+        on one face of a box: their edge lies in the face)."""
         G = np.atleast_2d(np.asarray(grips, dtype=float))
+        X = np.atleast_2d(np.asarray(reference, dtype=float))
         if not self.project:
-            return G
+            return X, G
         grasp = self.estimate.grasp
         r, nrm = grasp.r_ko @ grasp.R_po.T, self.normals_o @ grasp.R_po.T
         M = normal_rows(nrm) @ edge_basis(r)
-        return np.asarray(G @ np.linalg.pinv(M).T, dtype=float)
+        return np.asarray(X @ M.T, dtype=float), G
 
     # ------------------------------------------------------------------ Task hooks
     def valid(self, meas: Measurement) -> bool:

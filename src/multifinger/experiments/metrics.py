@@ -123,11 +123,12 @@ def compute_metrics(log: Log, built, config: dict) -> dict:
         grip_cols = [f"truth_grip_{k + 1}" for k in range(getattr(built.grasp, "n", 0))]
         if P_true is not None:
             true = _true_state(task, P_true, built)
-            if hasattr(task, "true_state") and grip_cols and all(map(has, grip_cols)):
-                # internal-force task: the physics' measured grips (docs/force.md §2)
-                true = task.true_state(np.column_stack([log.column(c) for c in grip_cols]))
+            ref = Xd
+            if hasattr(task, "truth_rows") and grip_cols and all(map(has, grip_cols)):
+                # internal-force task: the physics' measured grips per finger (docs/force.md §2)
+                ref, true = task.truth_rows(Xd, np.column_stack([log.column(c) for c in grip_cols]))
             if true is not None:
-                Et = Xd - true
+                Et = ref - true
                 mt: dict[str, Any] = {"tol": tol}
                 mt.update(_error_figures(t, Et, scale, tol, settle, f"{task.name}.truth", missing))
                 mt["state_end"] = (true[-1] / scale).tolist()
