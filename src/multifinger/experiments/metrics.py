@@ -120,10 +120,11 @@ def compute_metrics(log: Log, built, config: dict) -> dict:
         if task.may_hold:  # visual tasks log <name>_valid
             v = log.column(f"{task.name}_valid")
             m["dropouts"] = int(np.sum(v == 0))
-        grip_cols = [f"truth_grip_{k + 1}" for k in range(getattr(built.grasp, "n", 0))]
         if P_true is not None:
             true = _true_state(task, P_true, built)
             ref = Xd
+            n_grips = getattr(getattr(built, "grasp", None), "n", 0)
+            grip_cols = [f"truth_grip_{k + 1}" for k in range(n_grips)]
             if hasattr(task, "truth_rows") and grip_cols and all(map(has, grip_cols)):
                 # internal-force task: the physics' measured grips per finger (docs/force.md §2)
                 ref, true = task.truth_rows(Xd, np.column_stack([log.column(c) for c in grip_cols]))
