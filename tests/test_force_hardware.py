@@ -133,3 +133,17 @@ def test_force_experiment_runs_on_the_emulator_with_the_current_estimate(tmp_pat
     assert all(r["force_valid"] in ("1", "1.0", "True") for r in log)
     xi = np.array([[float(r[f"force_xi_{i}"]) for i in range(3)] for r in log])
     assert np.all(np.isfinite(xi)) and np.any(xi != 0.0)
+
+
+def test_hardware_options_only_for_force_experiments_and_one_byte():
+    from multifinger.errors import ConfigError
+    from multifinger.experiments.force_setup import hardware_options
+
+    force_task = {"type": "internal-force", "name": "force"}
+    assert hardware_options({"tasks": [{"type": "object"}], "plant": {"force": 170}},
+                            None, None, None, "emulator") == {}
+    assert hardware_options({"tasks": [force_task], "plant": {"force": [90, 90, 90]}},
+                            None, None, None, "robotiq") == {"force": 90}
+    with pytest.raises(ConfigError, match="one force byte"):
+        hardware_options({"tasks": [force_task], "plant": {"force": [90, 100, 90]}},
+                         None, None, None, "robotiq")
