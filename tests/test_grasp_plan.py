@@ -199,6 +199,24 @@ def test_robust_scores_are_worst_cases_over_positioning_errors():
     assert scores == sorted(scores, reverse=True)
 
 
+def test_travel_scores_the_grasp_where_the_task_moves_the_object():
+    # the planner told the task's travel: a grasp that survives it closes on the object there
+    # too (re-checked here by the closing routine itself); a travel out of the hand's reach
+    # (20 cm) leaves no examined grasp a stability
+    hand = robotiq3f()
+    shape = ObjectShape.parse("sphere:radius=0.0362")
+    poses = [(np.array([0.0, y, 0.1]), np.eye(3)) for y in (-0.01, 0.0, 0.01)]
+    moves = [(0.0, -0.025, 0.0), (0.0, 0.025, 0.0)]
+    told = plan_grasps(hand, shape, poses=poses, mu=0.5, robust=0.0, travel=moves)
+    assert told and all(c.extra["travel"] == [list(m) for m in moves] for c in told)
+    for c in told:
+        if c.epsilon > 0:
+            for m in moves:
+                close_on_shape(hand, shape, c.center + np.array(m), None, c.extra["scissor"])
+    far = plan_grasps(hand, shape, poses=poses, mu=0.5, robust=0.0, travel=[(0.0, 0.2, 0.0)])
+    assert far and all(c.epsilon == 0.0 and c.score == 0.0 for c in far)
+
+
 def test_normals_of_points_on_the_surface_are_the_faces():
     # a contact found by root finding lies on the surface to round-off, either side of it:
     # its normal is the face's, never a fallback direction

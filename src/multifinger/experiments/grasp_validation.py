@@ -16,6 +16,7 @@ by the thesis's controller of 4.2.3 — the object y sinusoid (a = 25 mm about i
 h = 0.1 s.  Success: the object is still held at the end.
 
     python -m multifinger.experiments.grasp_validation [--trials 20] [--shape sphere] [-T 10]
+        [--travel]
 """
 
 from __future__ import annotations
@@ -95,16 +96,24 @@ def draw_error(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.ndar
     return d, R_z(yaw)
 
 
+#: the task's travel the planner may be told about (``--travel``): the 4.2.3 sinusoid's
+#: extremes, ±25 mm in y about the start (m, palm frame)
+TASK_TRAVEL = ((0.0, -0.025, 0.0), (0.0, 0.025, 0.0))
+
+
 def validate(hand: HandModel, *, trials: int = 20, kind: str = "sphere", mu: float = 0.3,
              mass: float = 0.1, T: float = 10.0, seed: int = 0, plan_mu: float | None = None,
-             log: Any = None) -> dict[str, Any]:
-    """Success rates of the planned, thesis and random grasps over ``trials`` perturbed objects."""
+             log: Any = None, travel: bool = False) -> dict[str, Any]:
+    """Success rates of the planned, thesis and random grasps over ``trials`` perturbed
+    objects; ``travel``: the planner also scores each grasp where the task will move the
+    object (:data:`TASK_TRAVEL`)."""
     rng = np.random.default_rng(seed)
     rows = []
     for i in range(trials):
         shape = draw_object(rng, kind)
         dc, dR = draw_error(rng, kind)
-        cands = plan_grasps(hand, shape, mu=mu if plan_mu is None else plan_mu)
+        cands = plan_grasps(hand, shape, mu=mu if plan_mu is None else plan_mu,
+                            travel=TASK_TRAVEL if travel else ())
         pick = int(rng.integers(len(cands))) if cands else None
         row: dict[str, Any] = {"trial": i, "object": shape.text(), "error_mm": (dc * 1e3).tolist(),
                                "feasible": len(cands)}
@@ -136,7 +145,7 @@ def validate(hand: HandModel, *, trials: int = 20, kind: str = "sphere", mu: flo
                             for n in ("planned", "thesis", "random")))
     rates = {n: float(np.mean([r[n]["held"] for r in rows])) for n in ("planned", "thesis", "random")}
     return {"trials": trials, "kind": kind, "mu": mu, "mass": mass, "duration": T, "seed": seed,
-            "success_rate": rates, "rows": rows}
+            "travel": travel, "success_rate": rates, "rows": rows}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -152,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-T", "--duration", type=float, default=10.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_argument("--travel", action="store_true",
+                    help="the planner also scores the grasp at the task's ±25 mm in y")
     a = ap.parse_args(argv)
     try:
         use_headless_gl()
@@ -159,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     t0 = time.perf_counter()
     res = validate(robotiq3f(), trials=a.trials, kind=a.shape, mu=a.mu, mass=a.mass,
-                   T=a.duration, seed=a.seed, log=print)
+                   T=a.duration, seed=a.seed, log=print, travel=a.travel)
     print(f"success rates over {a.trials} {a.shape} trials (μ = {a.mu:g}, {a.mass:g} kg, "
           f"{a.duration:g} s): " + ", ".join(f"{k} {v:.0%}" for k, v in res["success_rate"].items())
           + f"  ({time.perf_counter() - t0:.0f} s)")

@@ -261,12 +261,14 @@ def plan_grasps(hand: HandModel, shape: ObjectShape, *,
                 poses: Iterable[tuple[ArrayLike, ArrayLike]] | None = None, mu: float = 0.5,
                 modes: Sequence[str] = ("basic", "pinch", "wide"), edges: int = 8,
                 scissors: dict[str, Sequence[float]] | None = None, robust: float = 0.003,
-                robust_top: int = 40) -> list[Candidate]:
+                robust_top: int = 40, travel: Sequence[ArrayLike] = ()) -> list[Candidate]:
     """Every feasible grasp of ``shape`` (module docs), ranked by score, best first.
     ``poses``: (centre, R) pairs in the palm frame (default :func:`default_poses`).
     ``robust`` (m, 0: off): the best ``robust_top`` grasps are scored by their worst case
     over positioning errors of ±``robust`` along each axis (:func:`_robustify`), and rank
-    before the others."""
+    before the others.  ``travel``: displacements of the object (m, palm frame) the task
+    will move it through, e.g. the 4.2.3 sinusoid's ±25 mm in y; the same worst case
+    covers the object there too (the fingers closed again at each)."""
     if hand.name != "robotiq3f":
         raise GraspError(f"grasp planning enumerates Robotiq 3F grasps; this hand is {hand.name}")
     bad = [m for m in modes if m not in MODES]
@@ -296,9 +298,10 @@ def plan_grasps(hand: HandModel, shape: ObjectShape, *,
                 out.append(Candidate(th, mode, c.copy(), R.copy(), P, N, w, smin, eps,
                                      extra={"scissor": float(sc)}))
     _rank(out)
-    if robust > 0 and out:
+    moves = [np.asarray(v, dtype=float).reshape(3) for v in travel]
+    if (robust > 0 or moves) and out:
         for cd in out[:robust_top]:
-            _robustify(hand, shape, cd, paths[cd.extra["scissor"]], mu, edges, robust)
+            _robustify(hand, shape, cd, paths[cd.extra["scissor"]], mu, edges, robust, moves)
         for cd in out[robust_top:]:  # not examined: ranked after every examined grasp
             cd.extra["robust"] = None
             cd.epsilon, cd.manipulability = 0.0, 0.0
@@ -317,18 +320,20 @@ def _rank(out: list[Candidate]) -> None:
 
 
 def _robustify(hand: HandModel, shape: ObjectShape, cd: Candidate, paths: FingerPaths, mu: float,
-               edges: int, d: float) -> None:
+               edges: int, d: float, travel: Sequence[np.ndarray] = ()) -> None:
     """Worst case of a grasp over positioning errors: the object displaced by ±d along each
-    palm axis, the fingers closed again at the same scissor; ε and w become their least
-    values over the seven poses, 0 if any of them is infeasible (``extra["nominal"]`` keeps
-    the nominal ones)."""
+    palm axis (d > 0), and by each ``travel`` displacement, the fingers closed again at the
+    same scissor; ε and w become their least values over these poses and the nominal one,
+    0 if any of them is infeasible (``extra["nominal"]`` keeps the nominal ones)."""
     cd.extra["nominal"] = {"epsilon": cd.epsilon, "manipulability": cd.manipulability,
                            "sigma_min": cd.sigma_min}
     eps, w = cd.epsilon, cd.manipulability
-    for ax in range(3):
-        for sgn in (-1.0, 1.0):
-            c = cd.center.copy()
-            c[ax] += sgn * d
+    groups = ([[sgn * d * np.eye(3)[ax] for sgn in (-1.0, 1.0)] for ax in range(3)]
+              if d > 0 else [])
+    groups += [[np.asarray(v, dtype=float)] for v in travel]
+    for group in groups:
+        for delta in group:
+            c = cd.center + delta
             if not _fits(shape, c, cd.R, paths):
                 eps = w = 0.0
                 break
@@ -343,3 +348,5 @@ def _robustify(hand: HandModel, shape: ObjectShape, cd: Candidate, paths: Finger
             break
     cd.epsilon, cd.manipulability = float(eps), float(w)
     cd.extra["robust"] = d
+    if len(travel):
+        cd.extra["travel"] = [np.asarray(v, dtype=float).tolist() for v in travel]
