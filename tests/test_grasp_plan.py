@@ -173,6 +173,15 @@ def test_grasp_plan_json(capsys):
     assert any(abs(x["theta_a"][3] + 0.152) < 1e-12 for x in g)  # the thesis's scissor is tried
 
 
+def test_grasp_plan_travel_out_of_reach_leaves_no_stability(capsys):
+    assert main(["grasp", "plan", "--object", "sphere:radius=0.0362", "--pose", "0,-0.01,0.1",
+                 "--travel", "0,0.2,0", "--json"]) == 0
+    g = json.loads(capsys.readouterr().out)["grasps"]
+    assert g and all(x["epsilon"] == 0.0 for x in g)
+    assert main(["grasp", "plan", "--object", "sphere:radius=0.0362", "--travel", "0,1"]) == 2
+    assert "dx,dy,dz" in capsys.readouterr().err
+
+
 def test_grasp_plan_refuses_a_bad_object(capsys):
     assert main(["grasp", "plan", "--object", "cube:size=1"]) == 2
     err = capsys.readouterr().err

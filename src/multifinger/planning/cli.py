@@ -24,6 +24,17 @@ def _pose(text: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array(v[:3]), pose_matrix(rpy)
 
 
+def _move(text: str) -> np.ndarray:
+    """``dx,dy,dz`` (m): a displacement of the object the task will make."""
+    try:
+        v = np.array([float(s) for s in text.split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"travel {text!r}: numbers dx,dy,dz (m)") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"travel {text!r}: three finite numbers dx,dy,dz (m)")
+    return v
+
+
 def _shape(text: str) -> ObjectShape:
     try:
         return ObjectShape.parse(text)
@@ -32,7 +43,8 @@ def _shape(text: str) -> ObjectShape:
 
 
 def cli_grasp(argv: list[str] | None = None) -> int:
-    """``multifinger grasp plan --object SHAPE [--pose x,y,z[,r,p,y]] [--mu μ] [--top N] [--json]``."""
+    """``multifinger grasp plan --object SHAPE [--pose x,y,z[,r,p,y]] [--mu μ] [--travel d]...
+    [--top N] [--json]``."""
     from ..model.robotiq3f import robotiq3f
 
     ap = argparse.ArgumentParser(prog="multifinger grasp",
@@ -48,6 +60,10 @@ def cli_grasp(argv: list[str] | None = None) -> int:
     p.add_argument("--robust", type=float, default=0.003, metavar="M",
                    help="score the best grasps by their worst case over ±M m of object "
                         "positioning error (0: nominal only; default 0.003)")
+    p.add_argument("--travel", type=_move, action="append", default=[], metavar="DX,DY,DZ",
+                   help="a displacement (m) the task will move the object by; the best grasps "
+                        "are scored by their worst case there too (repeatable; e.g. "
+                        "--travel 0,-0.025,0 --travel 0,0.025,0 for the 4.2.3 sinusoid)")
     p.add_argument("--top", type=int, default=10, help="print the best N (0: all; default 10)")
     p.add_argument("--json", action="store_true", help='print {"grasps": [...]} best first')
     a = ap.parse_args(argv)
@@ -58,7 +74,8 @@ def cli_grasp(argv: list[str] | None = None) -> int:
     if not (np.isfinite(a.robust) and a.robust >= 0):
         print("multifinger grasp: error: --robust must be finite and ≥ 0", file=sys.stderr)
         return 2
-    cands = plan_grasps(robotiq3f(), a.object, poses=poses, mu=a.mu, modes=a.modes, robust=a.robust)
+    cands = plan_grasps(robotiq3f(), a.object, poses=poses, mu=a.mu, modes=a.modes, robust=a.robust,
+                        travel=a.travel)
     shown = cands if a.top <= 0 else cands[:a.top]
     if a.json:
         print(json.dumps({"object": a.object.text(), "mu": a.mu,
