@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, TypeVar, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._checks import spd_gain
 from ..camera import Camera, camera_motion_term, depth_from_area
@@ -128,6 +129,11 @@ class Task(ABC, Generic[M]):
         measurement, or None (every task but a visual one with a moving camera: the
         S·Ω·(Q(ω_cp) R_cp p_o + ṙ_cp) of (3.35), (3.43)).  The solver uses
         u = J_s^† (ξ̇_d − drift + Λ ξ̃)."""
+        return None
+
+    def truth_rows(self, reference: ArrayLike, grips: ArrayLike) -> tuple[np.ndarray, np.ndarray] | None:
+        """(reference, true) to score the task on forces measured outside the controller
+        (per-finger grips, samples × n), or None: only a force task has such rows."""
         return None
 
     def holds(self, meas: Measurement) -> bool:

@@ -125,9 +125,11 @@ def compute_metrics(log: Log, built, config: dict) -> dict:
             ref = Xd
             n_grips = getattr(getattr(built, "grasp", None), "n", 0)
             grip_cols = [f"truth_grip_{k + 1}" for k in range(n_grips)]
-            if hasattr(task, "truth_rows") and grip_cols and all(map(has, grip_cols)):
-                # internal-force task: the physics' measured grips per finger (docs/force.md §2)
-                ref, true = task.truth_rows(Xd, np.column_stack([log.column(c) for c in grip_cols]))
+            if grip_cols and all(map(has, grip_cols)):
+                # a force task: the physics' measured grips per finger (docs/force.md §2)
+                rows = task.truth_rows(Xd, np.column_stack([log.column(c) for c in grip_cols]))
+                if rows is not None:
+                    ref, true = rows
             if true is not None:
                 Et = ref - true
                 mt: dict[str, Any] = {"tol": tol}
