@@ -32,20 +32,26 @@ from multifinger.control.solver import build, solve_stacked
 from multifinger.control.state import RunState
 from multifinger.experiments.runner import EXPERIMENTS, build_experiment, load_config, make_plant
 
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
 
-def best_of(fns: dict[str, Callable[[], object]], repeat: int, rounds: int) -> dict[str, float]:
+
+def best_of(fns: dict[str, Callable[[], object]], repeat: int, rounds: int,
+            clock: str = "cpu") -> dict[str, float]:
     """Per function, the best mean time per call (µs) over ``rounds`` rounds of ``repeat``
-    calls, the functions taking turns within each round."""
+    calls, the functions taking turns within each round; ``clock`` "cpu" counts the time the
+    thread ran (a process descheduled by the load of a shared machine is not charged for
+    the wait), "wall" the elapsed time."""
+    now = CLOCKS[clock]
     for fn in fns.values():
         for _ in range(min(100, repeat)):
             fn()
     best = dict.fromkeys(fns, float("inf"))
     for _ in range(rounds):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
+            t0 = now()
             for _ in range(repeat):
                 fn()
-            best[name] = min(best[name], (time.perf_counter() - t0) / repeat * 1e6)
+            best[name] = min(best[name], (now() - t0) / repeat * 1e6)
     return best
 
 
@@ -113,10 +119,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=300, help="calls per round")
     ap.add_argument("--rounds", type=int, default=30, help="interleaved rounds (best kept)")
+    ap.add_argument("--clock", choices=sorted(CLOCKS), default="cpu",
+                    help="cpu: the thread's CPU time (default; robust to a loaded machine), wall")
+    ap.add_argument("--only", nargs="+", metavar="NAME", help="time only these experiments' steps")
     args = ap.parse_args()
     fns = {}
     theta_obj = None
-    for name in EXPERIMENTS:
+    names = [n for n in EXPERIMENTS if "duration" in load_config(n)]  # the closed-loop ones
+    if args.only:
+        names = [n for n in names if n in args.only or n == "object-tracking"]
+    for name in names:
         fn, th = step_fn(name)
         fns[f"{name}_us"] = fn
         if name == "object-tracking":
@@ -126,9 +138,9 @@ def main() -> None:
         fns["rtb_us"] = rtb_fn(theta_obj)
     except ImportError:
         print("roboticstoolbox-python not installed: no baseline (pip install -r benchmarks/requirements.txt)")
-    best = best_of(fns, args.repeat, args.rounds)
+    best = best_of(fns, args.repeat, args.rounds, args.clock)
     figures: dict[str, float | None] = {k: round(v, 2) for k, v in best.items()}
-    for name in EXPERIMENTS:
+    for name in names:
         print(f"{name:<16} step {best[f'{name}_us']:8.1f} µs")
     ours = best["object-tracking_us"]
     figures["ours_us"] = round(ours, 2)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from operator import truediv
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -36,52 +38,176 @@ class Stacked:
     held: dict[str, bool] = field(default_factory=dict)  # task name -> held this step (dropout)
 
 
+class _Rows:
+    """One task's part of a run's stacking plan: its rows in J_s, its state, how its rows of
+    J and ξ are read (``kind``: "relative", "object" or "task" — the task's own hooks), its
+    reference as one call (value, rate) and its gain (the diagonal, when Λ is diagonal)."""
+
+    __slots__ = ("constant", "diag", "index", "kind", "sl", "task", "ts", "vr")
+
+    def __init__(self, task: Task[Any], ts: Any, sl: slice):
+        from .tasks import ObjectTask, RelativeTask
+
+        self.task, self.ts, self.sl = task, ts, sl
+        # exact types only: a subclass may override the hooks, so it keeps them
+        from .tasks import Task as _Task
+
+        plain = type(task).drift is _Task.drift  # no drift term (3.35)/(3.43)
+        self.kind = ("relative" if type(task) is RelativeTask and plain else
+                     "object" if type(task) is ObjectTask and plain else "task")
+        rows = getattr(task, "rows", ()) if self.kind != "task" else ()
+        self.index = np.asarray(rows, dtype=np.intp)
+        g = np.asarray(ts.gain, dtype=float)
+        # Λ diagonal: Λ ξ̃ = diag(Λ) ⊙ ξ̃ exactly (the other terms of each row are 0·ξ̃_j = 0)
+        square = g.ndim == 2 and g.shape[0] == g.shape[1]
+        self.diag = np.diag(g).copy() if square and np.array_equal(g, np.diag(np.diag(g))) else None
+        from .references import Constant
+        from .tasks import Task
+
+        cls, ref = type(task), ts.reference
+        self.constant: tuple[np.ndarray, np.ndarray] | None = None
+        self.vr: Callable[[float], tuple[Any, Any]] | None
+        if cls.target is Task.target and cls.feedforward is Task.feedforward:
+            self.vr = _reference_rates(ref)
+            if type(ref) is Constant and not ("value" in vars(ref) or "rate" in vars(ref)):
+                self.constant = ref.value(0.0), ref.rate(0.0)
+        else:  # the task converts its reference (HVS: the depth row to ln z)
+            self.vr = lambda t: (task.target(t, ref), task.feedforward(t, ref))
+
+
+def _reference_rates(ref: Any) -> Callable[[float], tuple[Any, Any]]:
+    """t ↦ (ξ_d(t), ξ̇_d(t)) of one run's reference: a Constant's fixed values, a Sinusoid's
+    two formulas on one phase ω t + φ (the same operations as its value and rate), else (or
+    when the instance replaces them) the reference's own methods."""
+    from .references import Constant, Sinusoid
+
+    if "value" in vars(ref) or "rate" in vars(ref):  # methods replaced on the instance
+        return lambda t: (ref.value(t), ref.rate(t))
+    if type(ref) is Constant:
+        value, rate = ref.value(0.0), ref.rate(0.0)
+        return lambda t: (value, rate)
+    if type(ref) is Sinusoid and ref.dim == 1:  # on floats (sin, cos to within an ulp of NumPy's)
+        a1, w1, ph1, b1 = float(ref.a[0]), float(ref.omega[0]), float(ref.phase[0]), float(ref.b[0])
+        aw1 = a1 * w1
+
+        def sinusoid1(t: float) -> tuple[Any, Any]:
+            arg = w1 * t + ph1
+            return a1 * math.sin(arg) + b1, aw1 * math.cos(arg)
+
+        return sinusoid1
+    if type(ref) is Sinusoid:
+        a, w, ph, b, aw = ref.a, ref.omega, ref.phase, ref.b, ref.a * ref.omega
+
+        def sinusoid(t: float) -> tuple[np.ndarray, np.ndarray]:
+            arg = w * t + ph
+            return a * np.sin(arg) + b, aw * np.cos(arg)
+
+        return sinusoid
+    return lambda t: (ref.value(t), ref.rate(t))
+
+
+class _Plan:
+    """What :func:`build` needs of a run's tasks that does not change from step to step: the
+    rows of every task in J_s, the row labels, each task's :class:`_Rows` (cached in the
+    run's ``RunState.cache``)."""
+
+    def __init__(self, tasks: Sequence[Task[Any]], run: RunState):
+        self.tasks = list(tasks)
+        self.rows: list[_Rows] = []
+        self.labels: list[str] = []
+        self.slices: dict[str, slice] = {}
+        r = 0
+        for task in self.tasks:
+            ts = run.of(task)
+            sl = slice(r, r + task.dim)
+            self.rows.append(_Rows(task, ts, sl))
+            self.labels += ts.labels
+            self.slices[task.name] = sl
+            r += task.dim
+        self.m = r
+        # the rows of constant references, filled once (their tasks' vr is then None)
+        self.xd0, self.ff0 = np.zeros(r), np.zeros(r)
+        for x in self.rows:
+            if x.constant is not None:
+                self.xd0[x.sl], self.ff0[x.sl] = x.constant
+                x.vr = None
+        self.diag = (np.concatenate([x.diag for x in self.rows]) if self.rows and
+                     all(x.diag is not None for x in self.rows) else None)
+
+    @classmethod
+    def of(cls, tasks: Sequence[Task[Any]], run: RunState) -> _Plan:
+        """The plan of ``tasks`` in ``run`` (made on first use, then kept by the run)."""
+        same = tasks if type(tasks) is list else list(tasks)
+        last = run.cache.get("solver.plan")  # the loop stacks the same tasks every step
+        if last is not None and last.tasks == same:  # (tasks compare by identity)
+            return last
+        key = ("solver.plan", *(id(t) for t in tasks))
+        plan = run.cache.get(key)
+        if plan is None:
+            plan = run.cache[key] = cls(tasks, run)
+        run.cache["solver.plan"] = plan
+        return plan
+
+
 def build(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: float,
           state: RunState | None = None) -> Stacked:
     """Stack J_s, ξ̃, ξ̇_d and the right-hand side ξ̇_d + Λξ̃ over the tasks (3.21).
 
     ``state`` is the run's state (advanced: odometry, last image features); without it the
-    tasks are started afresh at (cfg, meas) for this call only, and nothing is changed."""
+    tasks are started afresh at (cfg, meas) for this call only, and nothing is changed.
+    What does not change within a run (rows, labels, gains, how each reference is read) is
+    planned once and kept in ``state.cache``."""
     run = state if state is not None else RunState.start(tasks, cfg, meas)
-    Js, err, ff, rhs, labels = [], [], [], [], []
-    slices, states, targets, held_by = {}, {}, {}, {}
-    r = 0
-    for task in tasks:
-        ts = run.of(task)
-        J = task.jacobian(cfg, meas, ts.memory)
-        held = task.holds(meas)
-        if held:  # visual dropout: the rows ask for zero velocity
-            e = np.zeros(task.dim)
-            f = np.zeros(task.dim)
-            b = np.zeros(task.dim)
-            xi = np.full(task.dim, np.nan)
-            xd = task.target(t, ts.reference)
+    plan = _Plan.of(tasks, run)
+    m, n = plan.m, cfg.model.n_m
+    J_s = np.empty((m, n))
+    xi_s, xd_s, ff = np.empty(m), plan.xd0.copy(), plan.ff0.copy()  # constant rows filled
+    held_by: dict[str, bool] = {}
+    any_held = False
+    for x in plan.rows:
+        task, ts, sl = x.task, x.ts, x.sl
+        if x.kind == "relative":
+            cfg.J_r.take(x.index, axis=0, out=J_s[sl])
+            cfg.p_r.take(x.index, out=xi_s[sl])
+            held = False
+        elif x.kind == "object":
+            ts.memory.position_rows(cfg, x.index, out=(J_s[sl], xi_s[sl]))
+            held = False
         else:
-            xi = task.state(cfg, meas, ts.memory)
-            xd = task.target(t, ts.reference)
-            e = xd - xi
-            f = task.feedforward(t, ts.reference)
+            J_s[sl] = task.jacobian(cfg, meas, ts.memory)
+            held = task.holds(meas)
+            if held:  # visual dropout: the rows ask for zero velocity
+                xi_s[sl] = np.nan
+                any_held = True
+            else:
+                xi_s[sl] = task.state(cfg, meas, ts.memory)
+        if x.vr is not None:
+            xd_s[sl], ff[sl] = x.vr(t)
+        if x.kind == "task" and not held:
             d = task.drift(cfg, meas, ts.memory)  # a moving camera's term of (3.35)/(3.43)
             if d is not None:
-                f = f - d
-            b = f + ts.gain @ e
-        Js.append(J)
-        err.append(e)
-        ff.append(f)
-        rhs.append(b)
-        labels += ts.labels
-        slices[task.name] = slice(r, r + task.dim)
-        states[task.name] = xi
-        targets[task.name] = xd
+                ff[sl] -= d  # ξ̇_d − drift
         held_by[task.name] = held
-        r += task.dim
-    J_s, rhs_s = np.vstack(Js), np.concatenate(rhs)
-    if not (np.isfinite(J_s).all() and np.isfinite(rhs_s).all()):
-        bad = [task.name for task, J, b in zip(tasks, Js, rhs, strict=False)
-               if not (np.isfinite(J).all() and np.isfinite(b).all())]
+    err = xd_s - xi_s
+    if plan.diag is not None:
+        rhs = ff + plan.diag * err
+    else:
+        rhs = np.empty(m)
+        for x in plan.rows:
+            e = err[x.sl]
+            rhs[x.sl] = ff[x.sl] + (x.diag * e if x.diag is not None else x.ts.gain @ e)
+    if any_held:
+        for x in plan.rows:
+            if held_by[x.task.name]:
+                err[x.sl] = ff[x.sl] = rhs[x.sl] = 0.0
+    if not math.isfinite(sum(J_s.ravel().tolist()) + sum(rhs.tolist())) and not (
+            np.isfinite(J_s).all() and np.isfinite(rhs).all()):
+        bad = [x.task.name for x in plan.rows
+               if not (np.isfinite(J_s[x.sl]).all() and np.isfinite(rhs[x.sl]).all())]
         raise ValueError(f"task(s) {bad} produced NaN/inf (Jacobian or error) at t={t:.3f}")
-    return Stacked(J_s, np.concatenate(err), np.concatenate(ff), rhs_s, labels, slices, states,
-                   targets, held_by)
+    states = {x.task.name: xi_s[x.sl] for x in plan.rows}
+    targets = {x.task.name: xd_s[x.sl] for x in plan.rows}
+    return Stacked(J_s, err, ff, rhs, list(plan.labels), dict(plan.slices), states, targets, held_by)
 
 
 def check_rank(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: float = 0.0,
@@ -132,9 +258,78 @@ def basic_solve(J: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
     return u
 
 
+_LAPACK: Any = None  # scipy.linalg.lapack, imported on first use
+
+
+def _lapack() -> Any:
+    global _LAPACK
+    if _LAPACK is None:
+        from scipy.linalg import lapack
+
+        _LAPACK = lapack
+    return _LAPACK
+
+
+def _svd(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The thin SVD J = U diag(s) Vᵀ by LAPACK's dgesdd (``np.linalg.svd``'s own routine,
+    called without its per-call wrapping: a few µs on the 4 × 4 of a step)."""
+    if J.dtype == np.float64:
+        U, s, Vt, info = _lapack().dgesdd(J, compute_uv=1, full_matrices=0)
+        if info == 0:
+            return U, s, Vt
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)  # did not converge: numpy's (raises)
+    return U, s, Vt
+
+
+def _singular_values(J: np.ndarray) -> np.ndarray:
+    """The singular values of J, largest first (dgesdd without U, V)."""
+    if J.dtype == np.float64:
+        _, s, _, info = _lapack().dgesdd(J, compute_uv=0, full_matrices=0)
+        if info == 0:
+            return s
+    return np.linalg.svd(J, compute_uv=False)
+
+
 #: how :func:`solve_stacked` inverts J_s: the minimum-norm pseudo-inverse (the thesis's
 #: J_s^†) or a basic solution (MATLAB's backslash, the author's 4.2.6 code)
 METHODS = ("pinv", "basic")
+
+
+#: the largest condition number σ_max/σ_min for which :func:`solve_stacked` solves a full-rank,
+#: undamped step directly (LU of a square J_s, Cholesky of J_s J_sᵀ for a wide one) instead
+#: of through U and V: the two agree to ≈ cond · 1e-16 relative, i.e. to 1e-12 or better
+FAST_COND_MAX = 1e3
+
+
+def _direct_solve(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """The minimum-norm solution of J u = b for J of full row rank, well conditioned: J⁻¹b
+    (square) or Jᵀ (J Jᵀ)⁻¹ b (wide) (= J^† b, 3.21); None if LAPACK reports a failure."""
+    m, n = J.shape
+    lp = _lapack()
+    if m == n:
+        _, _, u, info = lp.dgesv(J, b)
+        return u if info == 0 else None
+    _, y, info = lp.dposv(J @ J.T, b)
+    return J.T @ y if info == 0 else None
+
+
+def _mu(damping: Damping, smin: float, sigma_threshold: float, error: np.ndarray) -> float:
+    """μ of ``damping`` (see :func:`solve_stacked`) at the step's σ_min and ξ̃."""
+    if type(damping) is float or type(damping) is int:  # the common case
+        mu = float(damping)
+    elif isinstance(damping, str):
+        if damping != "adaptive":
+            raise ValueError(f"damping must be a number, 'adaptive' or ('error', k), got {damping!r}")
+        return float(np.sqrt(max(sigma_threshold**2 - smin**2, 0.0)))
+    elif isinstance(damping, (tuple, list)):
+        if len(damping) != 2 or damping[0] != "error":
+            raise ValueError(f"damping tuple must be ('error', k), got {damping!r}")
+        return float(damping[1]) * float(np.linalg.norm(error))
+    else:
+        mu = float(damping)
+    if mu < 0 or not math.isfinite(mu):
+        raise ValueError(f"damping must be finite and ≥ 0, got {damping!r}")
+    return mu
 
 
 def solve_stacked(st: Stacked, *, damping: Damping = 0.0, sigma_threshold: float = 1e-2,
@@ -147,48 +342,54 @@ def solve_stacked(st: Stacked, *, damping: Damping = 0.0, sigma_threshold: float
     ``limits``: per-motor |u| bounds; if any is exceeded, u is scaled uniformly (direction kept).
     ``method``: ``"pinv"`` (minimum-norm u, the default) or ``"basic"`` (:func:`basic_solve`,
     undamped only).
+
+    The singular values σ of J_s are always computed (rank, condition, the log).  An
+    undamped step of full row rank with σ_max/σ_min ≤ :data:`FAST_COND_MAX` is solved
+    directly (:func:`_direct_solve`); any other by the SVD, u = V diag(σ/(σ² + μ²)) Uᵀ b.
     """
     if method not in METHODS:
         raise ValueError(f"solver method must be one of {METHODS}, got {method!r}")
     J, b = st.J_s, st.rhs
-    if J.size:
-        U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    else:
-        U, s, Vt = np.zeros((J.shape[0], 0)), np.zeros(0), np.zeros((0, J.shape[1]))
-    smin = float(s[-1]) if s.size else 0.0
-    if isinstance(damping, str):
-        if damping != "adaptive":
-            raise ValueError(f"damping must be a number, 'adaptive' or ('error', k), got {damping!r}")
-        mu = float(np.sqrt(max(sigma_threshold**2 - smin**2, 0.0)))
-    elif isinstance(damping, (tuple, list)):
-        if len(damping) != 2 or damping[0] != "error":
-            raise ValueError(f"damping tuple must be ('error', k), got {damping!r}")
-        mu = float(damping[1]) * float(np.linalg.norm(st.error))
-    else:
-        mu = float(damping)
-        if mu < 0 or not np.isfinite(mu):
-            raise ValueError(f"damping must be finite and ≥ 0, got {damping!r}")
-    # one SVD serves the pseudo-inverse, the damped solution and the diagnostics:
-    # u = V diag(σ/(σ² + μ²)) Uᵀ b  (μ = 0: V diag(1/σ) Uᵀ b over the non-zero σ)
-    tol = 1e-9 * max(1.0, float(s[0])) if s.size else 0.0
-    if mu == 0.0:
-        inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
-    else:
-        inv = s / (s * s + mu * mu)
+    m, n = J.shape
+    u: np.ndarray | None = None
+    s = _singular_values(J) if J.size else np.zeros(0)
+    s0, smin = (float(s[0]), float(s[-1])) if s.size else (0.0, 0.0)
+    mu = _mu(damping, smin, sigma_threshold, st.error)
+    tol = 1e-9 * max(1.0, s0) if s.size else 0.0
     if method == "basic":
         if mu != 0.0:
             raise ValueError("solver method 'basic' is undamped: damping must be 0")
         u = basic_solve(J, b, tol)
-    else:
+    elif (mu == 0.0 and m <= n and s.shape[0] == m and m and smin > tol
+          and s0 <= FAST_COND_MAX * smin):
+        u = _direct_solve(J, b)
+    if u is None:  # one SVD serves the pseudo-inverse, the damped solution, the diagnostics
+        if J.size:
+            U, s, Vt = _svd(J)
+        else:
+            U, s, Vt = np.zeros((m, 0)), np.zeros(0), np.zeros((0, n))
+        s0, smin = (float(s[0]), float(s[-1])) if s.size else (0.0, 0.0)
+        mu = _mu(damping, smin, sigma_threshold, st.error)
+        tol = 1e-9 * max(1.0, s0) if s.size else 0.0
+        # u = V diag(σ/(σ² + μ²)) Uᵀ b  (μ = 0: V diag(1/σ) Uᵀ b over the non-zero σ)
+        if mu == 0.0:
+            inv = 1.0 / s if smin > tol else np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
+        else:
+            inv = s / (s * s + mu * mu)
         u = Vt.T @ (inv * (U.T @ b))
     scale, sat = 1.0, False
     if limits is not None and u.size:
-        over = float(np.max(np.abs(u) / np.asarray(limits, dtype=float)))  # inf limits → 0
+        lim = limits.tolist() if type(limits) is np.ndarray and limits.shape == (n,) else \
+            np.broadcast_to(np.asarray(limits, dtype=float), (n,)).tolist()
+        if min(lim) > 0.0:  # inf limits → 0
+            over = max(map(truediv, map(abs, u.tolist()), lim))
+        else:  # a zero (or NaN) limit: NumPy's division (|u|/0 = inf, 0/0 = NaN)
+            over = float(np.max(np.abs(u) / np.asarray(limits, dtype=float)))
         if over > 1.0:
             scale, sat = 1.0 / over, True
             u = u / over
-    rank = int(np.sum(s > tol))
-    cond = float(s[0] / smin) if smin > tol else float("inf")
+    rank = s.shape[0] if smin > tol else int(np.sum(s > tol))
+    cond = s0 / smin if smin > tol else float("inf")
     return Solution(u, rank, s, cond, sat, scale, mu)
 
 

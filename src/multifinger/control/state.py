@@ -75,11 +75,15 @@ def check_reference_names(tasks: Iterable[Task[Any]], references: Mapping[str, R
 class RunState:
     """Everything one run changes: a :class:`TaskState` per task (by name) and one odometry
     per shared ``GraspEstimate``.  Made by :meth:`start`; ``RunState()`` is an empty one
-    (for starting tasks one by one with ``task.start(cfg, meas, run)``)."""
+    (for starting tasks one by one with ``task.start(cfg, meas, run)``).  ``cache`` holds
+    what the solver derives once per run from the started tasks (``solver.build``'s
+    stacking plan: rows, labels, gains, references); it is made on first use, so change a
+    task state's gain or reference before the run's first step, not during it."""
 
     def __init__(self) -> None:
         self.tasks: dict[str, TaskState[Any]] = {}
         self._odometry: dict[int, tuple[GraspEstimate, GraspOdometry]] = {}
+        self.cache: dict[Any, Any] = {}
 
     @classmethod
     def start(cls, tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, *,

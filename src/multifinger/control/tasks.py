@@ -269,18 +269,20 @@ class GraspOdometry:
         self.grasp = estimate.grasp  # this run's grasp (R_po rotates with track_orientation)
         self._cfg = cfg  # last observed configuration
         self._p = self.grasp.object_position(cfg.fingertip_positions)  # p_o estimate at it
-        self._J = self.grasp.J_o(cfg)  # J_o at it
+        self._J = self.grasp.J_o(cfg)  # J_o at it (checks the grasp against the hand)
+        self._G = self.grasp.G_o  # G_o of this run's grasp (J_o = G_o J_h, 2.29)
 
     def _observe(self, cfg: Configuration) -> None:
         if self._cfg is cfg:
             return
         d = cfg.theta_a - self._cfg.theta_a
         J0 = self._J
-        J1 = self.grasp.J_o(cfg)
+        J1 = self._G @ cfg.J_h
         if self.estimate.track_orientation and np.any(d):
             w = 0.5 * (J0[3:] + J1[3:]) @ d
             self.grasp = self.grasp.with_rotation(integrate_rotation(self.grasp.R_po, w, 1.0))
-            J1 = self.grasp.J_o(cfg)
+            self._G = self.grasp.G_o
+            J1 = self._G @ cfg.J_h
         self._p = self._p + 0.5 * (J0[:3] + J1[:3]) @ d
         self._cfg, self._J = cfg, J1
 
@@ -299,6 +301,18 @@ class GraspOdometry:
         if self.estimate.mode == "fingertips":
             return self.grasp.object_position(cfg.fingertip_positions)
         return self._p.copy()
+
+    def position_rows(self, cfg: Configuration, rows: np.ndarray,
+                      out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(J_Po[rows], p_o[rows]) at ``cfg`` in one call — an object task's Jacobian and
+        state (3.30, 3.31), as ``J_Po(cfg)[rows]`` and ``p_o(cfg)[rows]`` — written into
+        ``out`` if given."""
+        self._observe(cfg)
+        Jo, po = (None, None) if out is None else out
+        J = self._J.take(rows, axis=0, out=Jo)
+        p = self.grasp.object_position(cfg.fingertip_positions) if self.estimate.mode == "fingertips" \
+            else self._p
+        return J, p.take(rows, out=po)
 
     @property
     def R_po(self) -> np.ndarray:
