@@ -3,10 +3,14 @@ perturbations: per-trial hands, h, delay, θ_a noise, quantisation) run in locks
 ``control.batch.run_batch``, in trial-steps per second, against the same trials run one by
 one with ``control.run`` on KinematicPlants (measured on a few trials, per trial-step).
 
-Goal (issue 12): ≥ 1e6 trial-steps/s at N = 10 000 on this 2-core machine.  ``--processes
-P`` splits the N trials over P worker processes (the time includes their start).  The loop
-only: no records, no scoring (``--record`` keeps what a study keeps).  Last printed line: one
-JSON object with the key ``trial_steps_per_s``.
+Every available backend of the batched plant is timed on the same trials: "numpy", and
+"numba" when the extra is installed (``pip install -e .[fast]``: numba's fused per-trial
+kernels move the grasped balls; its first call compiles them, timed apart as
+``numba_compile_s``).  Goal (issue 12): ≥ 1e6 trial-steps/s at N = 10 000 on this 2-core
+machine.  ``--processes P`` splits the N trials over P worker processes (the time includes
+their start).  The loop only: no records, no scoring (``--record`` keeps what a study
+keeps).  Last printed line: one JSON object with ``trial_steps_per_s`` (the fastest
+backend's) and ``backend`` (which one), and per backend ``<backend>_trial_steps_per_s``.
 
     python benchmarks/bench_batch.py [--trials 10000] [--duration 60] [--processes 1]
 """
@@ -15,11 +19,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+from multifinger.control.batch import run_batch
 from multifinger.control.loop import run
 from multifinger.experiments.runner import build_experiment, load_config
+from multifinger.plants.kinematic_batch import fast_available
 from multifinger.study import perturb
 from multifinger.study import trials as T
 
@@ -30,16 +37,27 @@ def _setup(duration: float):
     return cfg, build_experiment(cfg)
 
 
-def batched(start: int, stop: int, duration: float, record: bool) -> tuple[int, float]:
-    """Run trials start..stop−1 batched: (trial-steps, seconds of the loop)."""
+def batched(start: int, stop: int, duration: float, record: bool,
+            backend: str = "numpy") -> tuple[int, float]:
+    """Run trials start..stop−1 batched on ``backend``: (trial-steps, seconds of the loop)."""
     cfg, built = _setup(duration)
     dists = perturb.distributions()
     trials = [T.draw_trial(built, cfg, dists, 0, i) for i in range(start, stop)]
     keep = T.STUDY_RECORDS + tuple(f"{t.name}_" for t in built.tasks) if record else False
+    plant = T.batch_plant(built, trials)
+    plant.backend = backend
     t0 = time.perf_counter()
-    res = T.run_trials(cfg, built, trials, record=keep)
+    res = run_batch(plant, built.tasks, built.duration, **T.solver_options(cfg), progress=False,
+                    record=keep)
     dt = time.perf_counter() - t0
     return int((res.steps + 1).sum()), dt
+
+
+def compile_numba() -> float:
+    """Seconds to compile (or load from numba's cache) the kernels: two trials, one hold."""
+    t0 = time.perf_counter()
+    batched(0, 2, 0.2, False, "numba")
+    return time.perf_counter() - t0
 
 
 def one_by_one(n: int, duration: float) -> tuple[int, float]:
@@ -66,25 +84,42 @@ def main() -> None:
     ap.add_argument("--record", action="store_true", help="keep what a study keeps of each step")
     a = ap.parse_args()
     N, P = a.trials, max(1, a.processes)
-    t0 = time.perf_counter()
-    if P == 1:
-        steps, loop = batched(0, N, a.duration, a.record)
-        wall = time.perf_counter() - t0
-    else:
-        cuts = [round(N * k / P) for k in range(P + 1)]
-        with ProcessPoolExecutor(P) as ex:
-            parts = list(ex.map(batched, cuts[:-1], cuts[1:], [a.duration] * P, [a.record] * P))
-        wall = time.perf_counter() - t0
-        steps, loop = sum(p[0] for p in parts), max(p[1] for p in parts)
-    rate = steps / wall
+    backends = ["numpy"] + (["numba"] if fast_available() else [])
+    out: dict = {"trials": N, "processes": P, "duration_s": a.duration, "backends": backends}
+    if "numba" in backends:
+        out["numba_compile_s"] = round(compile_numba(), 2)
+    rates = {}
+    for backend in backends:
+        t0 = time.perf_counter()
+        if P == 1:
+            steps, loop = batched(0, N, a.duration, a.record, backend)
+            wall = time.perf_counter() - t0
+        else:
+            cuts = [round(N * k / P) for k in range(P + 1)]
+            with ProcessPoolExecutor(P) as ex:
+                parts = list(ex.map(batched, cuts[:-1], cuts[1:], [a.duration] * P, [a.record] * P,
+                                    [backend] * P))
+            wall = time.perf_counter() - t0
+            steps, loop = sum(p[0] for p in parts), max(p[1] for p in parts)
+        rates[backend] = steps / wall
+        out.update({"trial_steps": steps, f"{backend}_wall_s": round(wall, 3),
+                    f"{backend}_loop_s": round(loop, 3),
+                    f"{backend}_trial_steps_per_s": round(rates[backend], 1)})
+        print(f"batched ({backend}): {steps} trial-steps in {wall:.2f} s ({rates[backend]:.3g}/s, "
+              f"{P} process(es))")
     s1, t1 = one_by_one(a.single, a.duration)
     single_rate = s1 / t1
-    out = {"trials": N, "processes": P, "duration_s": a.duration, "trial_steps": steps,
-           "wall_s": round(wall, 3), "loop_s": round(loop, 3),
-           "trial_steps_per_s": round(rate, 1), "one_by_one_trial_steps_per_s": round(single_rate, 1),
-           "ratio_to_one_by_one": round(rate / single_rate, 2), "goal_trial_steps_per_s": 1e6}
-    print(f"batched: {steps} trial-steps in {wall:.2f} s ({rate:.3g}/s, {P} process(es)); "
-          f"one by one: {single_rate:.3g}/s; ratio {rate / single_rate:.1f}×")
+    best = max(rates, key=lambda b: rates[b])
+    rate = rates[best]
+    out.update(backend=best, trial_steps_per_s=round(rate, 1),
+               one_by_one_trial_steps_per_s=round(single_rate, 1),
+               ratio_to_one_by_one=round(rate / single_rate, 2), goal_trial_steps_per_s=1e6,
+               load_average_1min=round(os.getloadavg()[0], 2))
+    for backend in backends:
+        out[f"{backend}_ratio_to_one_by_one"] = round(rates[backend] / single_rate, 2)
+    print(f"one by one: {single_rate:.3g}/s; ratio to one by one: "
+          + ", ".join(f"{b} {rates[b] / single_rate:.1f}×" for b in backends)
+          + (f"; numba / numpy {rates['numba'] / rates['numpy']:.2f}×" if "numba" in rates else ""))
     print(json.dumps(out))
 
 

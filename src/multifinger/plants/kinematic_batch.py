@@ -140,15 +140,45 @@ def _per_trial(x: Any, N: int, name: str) -> np.ndarray:
     return v
 
 
+#: the backends of :class:`BatchKinematicPlant`: "numpy", "numba" (the ``[fast]`` extra:
+#: ``kinematic_batch_fast``'s fused per-trial kernels) or "auto" (numba when installed)
+BACKENDS = ("auto", "numpy", "numba")
+
+
+def fast_available() -> bool:
+    """True when numba is installed (``pip install multifinger[fast]``)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _block(R: np.ndarray, k: int) -> np.ndarray:
+    return np.kron(np.eye(k), R)
+
+
 class BatchKinematicPlant:
     """N :class:`~multifinger.plants.kinematic.KinematicPlant` in lockstep (no recorded
     clock).  ``hand`` is the model every trial shares, ``parameters`` (N, n_q) each trial's
     own hand (:meth:`HandModel.with_parameters`); ``h``, ``delay``, ``noise`` and
-    ``quantize`` are per trial (or one for all); ``seeds`` seed each trial's θ_a noise."""
+    ``quantize`` are per trial (or one for all); ``seeds`` seed each trial's θ_a noise.
+    ``backend`` (:data:`BACKENDS`) moves the grasped balls with NumPy or with numba's fused
+    kernels (same arithmetic, equal to rounding); "auto" takes numba when it is installed
+    and the contacts turn with the object (point, rigid)."""
 
     def __init__(self, hand: HandModel, theta_a0, h, *, parameters=None, delay=0.0, noise=0.0,
                  quantize=False, obj: BatchObject | None = None,
-                 sensor: BatchIdealCamera | None = None, seeds: Sequence[Any] | None = None):
+                 sensor: BatchIdealCamera | None = None, seeds: Sequence[Any] | None = None,
+                 backend: str = "auto"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "numba" and not fast_available():
+            raise ValueError("backend 'numba' needs numba: pip install multifinger[fast]")
+        self.backend = backend
+        self._G_I: np.ndarray | None = None  # G_o of the true grasps at R_po = I (numba)
+        self._fast: bool | None = None  # decided on the first move
+        self._layout: tuple[np.ndarray, np.ndarray] | None = None  # J_h in the kernel's outputs
         ta = np.array(theta_a0, dtype=float)
         self.hand = hand
         N = ta.shape[0] if ta.ndim == 2 else None
@@ -255,6 +285,23 @@ class BatchKinematicPlant:
         if not moved.any():
             return
         g = obj.grasp
+        if self._use_numba():
+            from . import kinematic_batch_fast as fast
+
+            assert self._G_I is not None
+            K = self.hand.kernel if self.parameters is None else self.hand.parametric_kernel
+            if K.n_theta == 0 and K.n_jc == 0:  # every constraint in closed form: FK in the loop
+                if self._layout is None:
+                    self._layout = fast.jh_layout(K, 6 * self.hand.n, self.hand.n_m)
+                Q = self.parameters if self.parameters is not None else np.zeros((self.N, 0))
+                obj.p_o, R_new = fast.move_objects_fk(K, th0, th1, Q, self._layout, self._G_I,
+                                                      g.R_po, obj.p_o, moved)
+            else:
+                Jh0 = self._configurations(th0).J_h
+                Jh_mid = self._configurations(0.5 * (th0 + th1)).J_h
+                obj.p_o, R_new = fast.move_objects(Jh0, Jh_mid, self._G_I, g.R_po, obj.p_o, d, moved)
+            obj.grasp = g.with_rotation(R_new)
+            return
         Jo0 = g.J_o(self._configurations(th0))
         w0 = (Jo0[:, 3:] @ d[..., None])[..., 0]
         g_mid = g.with_rotation(integrate_rotation_batch(g.R_po, w0, 0.5))
@@ -263,6 +310,39 @@ class BatchKinematicPlant:
         R_new = integrate_rotation_batch(g.R_po, (Jo_mid[:, 3:] @ d[..., None])[..., 0], 1.0)
         obj.p_o = np.where(moved[:, None], p_new, obj.p_o)
         obj.grasp = g.with_rotation(np.where(moved[:, None, None], R_new, g.R_po))
+
+
+    @property
+    def backend_used(self) -> str | None:
+        """"numba" or "numpy": what moved the balls (None before the first move, or without a ball)."""
+        return None if self._fast is None else ("numba" if self._fast else "numpy")
+
+    def _use_numba(self) -> bool:
+        """Whether this plant moves its balls with the numba kernels (decided once: the
+        backend, numba installed, and contacts whose free motions turn with the object —
+        checked on trial 0 against the grasp's own G_o at a turned R_po)."""
+        if self._fast is None:
+            self._fast = False
+            if self.backend != "numpy" and self.obj is not None and fast_available():
+                g = self.obj.grasp
+                I = np.broadcast_to(np.eye(3), g.R_po.shape).copy()
+                G_I = g.with_rotation(I).G_o
+                R = _rotation_for_check()
+                one = GraspBatch(g.r_ko[:1], R[None], g.contacts, g.annihilator).G_o[0]
+                k = G_I.shape[2] // 3
+                if np.allclose(one, _block(R, 2) @ G_I[0] @ _block(R, k).T, rtol=0, atol=1e-12):
+                    self._G_I, self._fast = G_I, True
+            if self.backend == "numba" and not self._fast and self.obj is not None:
+                raise ValueError("backend 'numba' moves balls whose contacts turn with them "
+                                 "(point, rigid); these do not")
+        return self._fast
+
+
+def _rotation_for_check() -> np.ndarray:
+    """A fixed rotation with no symmetry (about the axis (1, 2, 3), 0.7 rad)."""
+    from ..spatial import integrate_rotation
+
+    return integrate_rotation(np.eye(3), np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0) * 0.7, 1.0)
 
 
 def _to_bytes(theta: np.ndarray) -> np.ndarray:
