@@ -3,26 +3,32 @@ Python (RTB), measured in the same run on the same three Robotiq fingers.
 
 Install the peer first, so that the ratios are never null::
 
-    pip install -r benchmarks/requirements.txt      # roboticstoolbox-python
+    pip install roboticstoolbox-python              # or: pip install -r benchmarks/requirements.txt
 
 Figures (µs per call, the best mean over interleaved rounds, so that a load spike on a
-shared machine hits neither side alone):
+shared machine hits neither side alone; by default on the thread's CPU clock, which does
+not charge a call for the time the process waited for a core — ``--clock wall`` for the
+elapsed time):
 
 * ``fk_us``  — ``hand.configuration(θ_a)`` with the fingertip poses and the three finger
   Jacobians J_f^k made (FK + J_f + J_h, constraints included), against ``rtb_us``, RTB's
   ``ETS.jacob0`` on the three fingers.  Target (issue 12): ``fk_ratio`` = fk / rtb ≤ 1.
-* ``<experiment>_us`` — one whole control step of each experiment: Configuration, tasks,
-  stacking and the SVD solve.  ``ratio`` = object-tracking step / rtb (target ≤ 2).
+* ``<experiment>_us`` — one whole control step of each closed-loop experiment:
+  Configuration, tasks, stacking and the solve (``solver.build`` + ``solve_stacked``).
+  ``ratio`` = object-tracking step / rtb (target ≤ 2).  The ratios are always those of
+  this run: both sides are timed in the same rounds.
 
-Last printed line: one JSON object of the figures.
+Last printed line: one JSON object of the figures (and the 1-minute load average).
 
-    python benchmarks/bench_step.py [--repeat 300] [--rounds 30]
+    python benchmarks/bench_step.py [--repeat 300] [--rounds 30] [--clock cpu|wall]
+                                    [--only EXPERIMENT ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from collections.abc import Callable
 
@@ -137,7 +143,8 @@ def main() -> None:
     try:
         fns["rtb_us"] = rtb_fn(theta_obj)
     except ImportError:
-        print("roboticstoolbox-python not installed: no baseline (pip install -r benchmarks/requirements.txt)")
+        print("roboticstoolbox-python is not installed, so there is no peer and no ratio: "
+              "pip install roboticstoolbox-python")
     best = best_of(fns, args.repeat, args.rounds, args.clock)
     figures: dict[str, float | None] = {k: round(v, 2) for k, v in best.items()}
     for name in names:
@@ -153,6 +160,8 @@ def main() -> None:
         print(f"FK / RTB = {best['fk_us'] / rtb:.2f} (target ≤ 1); object step / RTB = {ours / rtb:.2f} (target ≤ 2)")
     else:
         figures.update(rtb_us=None, fk_ratio=None, ratio=None)
+    figures["clock"] = args.clock
+    figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(figures))
 
 

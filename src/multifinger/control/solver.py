@@ -125,6 +125,9 @@ class _Plan:
             self.slices[task.name] = sl
             r += task.dim
         self.m = r
+        self.names = [x.task.name for x in self.rows]
+        self.sls = [x.sl for x in self.rows]
+        self.held0 = dict.fromkeys(self.names, False)
         # the rows of constant references, filled once (their tasks' vr is then None)
         self.xd0, self.ff0 = np.zeros(r), np.zeros(r)
         for x in self.rows:
@@ -162,17 +165,15 @@ def build(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: 
     m, n = plan.m, cfg.model.n_m
     J_s = np.empty((m, n))
     xi_s, xd_s, ff = np.empty(m), plan.xd0.copy(), plan.ff0.copy()  # constant rows filled
-    held_by: dict[str, bool] = {}
+    held_by = dict(plan.held0)  # every task False; the tasks that may hold set theirs
     any_held = False
     for x in plan.rows:
         task, ts, sl = x.task, x.ts, x.sl
         if x.kind == "relative":
             cfg.J_r.take(x.index, axis=0, out=J_s[sl])
             cfg.p_r.take(x.index, out=xi_s[sl])
-            held = False
         elif x.kind == "object":
             ts.memory.position_rows(cfg, x.index, out=(J_s[sl], xi_s[sl]))
-            held = False
         else:
             J_s[sl] = task.jacobian(cfg, meas, ts.memory)
             held = task.holds(meas)
@@ -181,13 +182,13 @@ def build(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: 
                 any_held = True
             else:
                 xi_s[sl] = task.state(cfg, meas, ts.memory)
+            held_by[task.name] = held
         if x.vr is not None:
             xd_s[sl], ff[sl] = x.vr(t)
         if x.kind == "task" and not held:
             d = task.drift(cfg, meas, ts.memory)  # a moving camera's term of (3.35)/(3.43)
             if d is not None:
                 ff[sl] -= d  # ξ̇_d − drift
-        held_by[task.name] = held
     err = xd_s - xi_s
     if plan.diag is not None:
         rhs = ff + plan.diag * err
@@ -205,8 +206,8 @@ def build(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: 
         bad = [x.task.name for x in plan.rows
                if not (np.isfinite(J_s[x.sl]).all() and np.isfinite(rhs[x.sl]).all())]
         raise ValueError(f"task(s) {bad} produced NaN/inf (Jacobian or error) at t={t:.3f}")
-    states = {x.task.name: xi_s[x.sl] for x in plan.rows}
-    targets = {x.task.name: xd_s[x.sl] for x in plan.rows}
+    states = dict(zip(plan.names, map(xi_s.__getitem__, plan.sls), strict=True))
+    targets = dict(zip(plan.names, map(xd_s.__getitem__, plan.sls), strict=True))
     return Stacked(J_s, err, ff, rhs, list(plan.labels), dict(plan.slices), states, targets, held_by)
 
 
@@ -296,9 +297,10 @@ METHODS = ("pinv", "basic")
 
 
 #: the largest condition number σ_max/σ_min for which :func:`solve_stacked` solves a full-rank,
-#: undamped step directly (LU of a square J_s, Cholesky of J_s J_sᵀ for a wide one) instead
-#: of through U and V: the two agree to ≈ cond · 1e-16 relative, i.e. to 1e-12 or better
-FAST_COND_MAX = 1e3
+#: undamped square step directly (LU) instead of through U and V: the two agree to
+#: ≈ cond · 1e-16 relative, i.e. to 1e-12 or better.  A wide J_s is solved through the
+#: Cholesky factor of J_s J_sᵀ, whose condition is cond², up to √FAST_COND_MAX
+FAST_COND_MAX = 1e2
 
 
 def _direct_solve(J: np.ndarray, b: np.ndarray) -> np.ndarray | None:
@@ -344,25 +346,38 @@ def solve_stacked(st: Stacked, *, damping: Damping = 0.0, sigma_threshold: float
     undamped only).
 
     The singular values σ of J_s are always computed (rank, condition, the log).  An
-    undamped step of full row rank with σ_max/σ_min ≤ :data:`FAST_COND_MAX` is solved
-    directly (:func:`_direct_solve`); any other by the SVD, u = V diag(σ/(σ² + μ²)) Uᵀ b.
+    undamped step of full row rank with σ_max/σ_min ≤ :data:`FAST_COND_MAX` (wide J_s:
+    its square root) is solved directly (:func:`_direct_solve`); any other by the SVD,
+    u = V diag(σ/(σ² + μ²)) Uᵀ b.
     """
     if method not in METHODS:
         raise ValueError(f"solver method must be one of {METHODS}, got {method!r}")
     J, b = st.J_s, st.rhs
     m, n = J.shape
     u: np.ndarray | None = None
-    s = _singular_values(J) if J.size else np.zeros(0)
-    s0, smin = (float(s[0]), float(s[-1])) if s.size else (0.0, 0.0)
-    mu = _mu(damping, smin, sigma_threshold, st.error)
-    tol = 1e-9 * max(1.0, s0) if s.size else 0.0
+    if J.size and J.dtype == np.float64:  # the singular values (dgesdd without U, V)
+        _, s, _, info = (_LAPACK or _lapack()).dgesdd(J, compute_uv=0, full_matrices=0)
+        if info:
+            s = _singular_values(J)
+    else:
+        s = _singular_values(J) if J.size else np.zeros(0)
+    sv = s.tolist()
+    s0, smin = (sv[0], sv[-1]) if sv else (0.0, 0.0)
+    mu = damping if type(damping) is float and 0.0 <= damping < math.inf else \
+        _mu(damping, smin, sigma_threshold, st.error)
+    tol = 1e-9 * max(1.0, s0) if sv else 0.0
     if method == "basic":
         if mu != 0.0:
             raise ValueError("solver method 'basic' is undamped: damping must be 0")
         u = basic_solve(J, b, tol)
     elif (mu == 0.0 and m <= n and s.shape[0] == m and m and smin > tol
-          and s0 <= FAST_COND_MAX * smin):
-        u = _direct_solve(J, b)
+          and s0 <= (FAST_COND_MAX if m == n else math.sqrt(FAST_COND_MAX)) * smin):
+        if m == n:  # J⁻¹ b by LU (_direct_solve's square case, inline)
+            _, _, u, info = _LAPACK.dgesv(J, b)
+            if info:
+                u = None
+        else:
+            u = _direct_solve(J, b)
     if u is None:  # one SVD serves the pseudo-inverse, the damped solution, the diagnostics
         if J.size:
             U, s, Vt = _svd(J)

@@ -190,13 +190,16 @@ class Tape:
         """Python source of the function ``name(*args)`` returning the outputs as a tuple
         (statements no output depends on are left out); ``batch``: the text for columns."""
         live = {o.name for o in outputs if o.name is not None}
-        kept = []
+        kept: list[tuple[str, str]] = []
         for target, scalar, vector in reversed(self.lines):
             if target in live:
                 expr = vector if batch else scalar
-                kept.append(f"    {target} = {expr}")
+                kept.append((target, expr))
                 live.update(_TEMP.findall(expr))
-        body = "\n".join(reversed(kept)) or "    pass"
+        kept.reverse()
+        if not batch:  # on floats, a temporary used once is written into its one use
+            kept = _inline_single_use(kept, {o.name for o in outputs if o.name is not None})
+        body = "\n".join(f"    {t} = {e}" for t, e in kept) or "    pass"
         out = ", ".join(o.ref for o in outputs)
         return f"def {name}({', '.join(args)}):\n{body}\n    return ({out}{',' if len(outputs) == 1 else ''})\n"
 
@@ -211,6 +214,39 @@ class Tape:
         fn = env[name]
         fn.source = src  # the generated code, for inspection
         return fn
+
+
+#: the deepest nesting of inlined temporaries in one expression (the parser's limit is 200)
+_MAX_DEPTH = 40
+
+
+def _inline_single_use(lines: list[tuple[str, str]], outputs: set[str]) -> list[tuple[str, str]]:
+    """The statements with every temporary that is used exactly once (and is no output)
+    substituted, parenthesised, into the statement that uses it: the same operations in the
+    same order — so the same floats — with fewer names to store and load."""
+    uses: dict[str, int] = {}
+    for _, expr in lines:
+        for name in _TEMP.findall(expr):
+            uses[name] = uses.get(name, 0) + 1
+    inlined: dict[str, tuple[str, int]] = {}  # name -> (parenthesised text, nesting depth)
+    out = []
+    for target, expr in lines:
+        depth = 0
+
+        def sub(m: re.Match[str]) -> str:
+            nonlocal depth
+            got = inlined.pop(m.group(0), None)
+            if got is None:
+                return m.group(0)
+            depth = max(depth, got[1])
+            return got[0]
+
+        text = _TEMP.sub(sub, expr)
+        if uses.get(target, 0) == 1 and target not in outputs and depth < _MAX_DEPTH:
+            inlined[target] = (f"({text})", depth + 1)
+        else:
+            out.append((target, text))
+    return out
 
 
 def gather_columns(values: Sequence, n: int) -> np.ndarray:
