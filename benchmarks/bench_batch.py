@@ -4,9 +4,10 @@ perturbations: per-trial hands, h, delay, θ_a noise, quantisation) run in locks
 one with ``control.run`` on KinematicPlants (measured on a few trials, per trial-step).
 
 Every available backend of the batched plant is timed on the same trials: "numpy", and
-"numba" when the extra is installed (``pip install -e .[fast]``: numba's fused per-trial
-kernels move the grasped balls; its first call compiles them, timed apart as
-``numba_compile_s``).  Goal (issue 12): ≥ 1e6 trial-steps/s at N = 10 000 on this 2-core
+"numba" and "numba-parallel" when the extra is installed (``pip install -e .[fast]``:
+numba's fused per-trial kernels move the grasped balls, serially or with prange over the
+trials; the first call compiles them, timed apart as ``numba_compile_s``).  With
+``--processes P`` the compilation happens again in every worker (inside the timing).  Goal (issue 12): ≥ 1e6 trial-steps/s at N = 10 000 on this 2-core
 machine.  ``--processes P`` splits the N trials over P worker processes (the time includes
 their start).  The loop only: no records, no scoring (``--record`` keeps what a study
 keeps).  Last printed line: one JSON object with ``trial_steps_per_s`` (the fastest
@@ -57,6 +58,7 @@ def compile_numba() -> float:
     """Seconds to compile (or load from numba's cache) the kernels: two trials, one hold."""
     t0 = time.perf_counter()
     batched(0, 2, 0.2, False, "numba")
+    batched(0, 2, 0.2, False, "numba-parallel")
     return time.perf_counter() - t0
 
 
@@ -84,7 +86,7 @@ def main() -> None:
     ap.add_argument("--record", action="store_true", help="keep what a study keeps of each step")
     a = ap.parse_args()
     N, P = a.trials, max(1, a.processes)
-    backends = ["numpy"] + (["numba"] if fast_available() else [])
+    backends = ["numpy"] + (["numba", "numba-parallel"] if fast_available() else [])
     out: dict = {"trials": N, "processes": P, "duration_s": a.duration, "backends": backends}
     if "numba" in backends:
         out["numba_compile_s"] = round(compile_numba(), 2)
@@ -119,7 +121,7 @@ def main() -> None:
         out[f"{backend}_ratio_to_one_by_one"] = round(rates[backend] / single_rate, 2)
     print(f"one by one: {single_rate:.3g}/s; ratio to one by one: "
           + ", ".join(f"{b} {rates[b] / single_rate:.1f}×" for b in backends)
-          + (f"; numba / numpy {rates['numba'] / rates['numpy']:.2f}×" if "numba" in rates else ""))
+          + "".join(f"; {b} / numpy {rates[b] / rates['numpy']:.2f}×" for b in backends[1:]))
     print(json.dumps(out))
 
 

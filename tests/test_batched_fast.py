@@ -13,24 +13,25 @@ from multifinger.study import trials as T
 pytestmark = pytest.mark.skipif(not fast_available(), reason="numba not installed (extra [fast])")
 
 
-def _plants(name: str, n: int, duration: float = 2.0):
+def _plants(name: str, n: int, duration: float = 2.0, backends=("numpy", "numba")):
     cfg = load_config(name)
     cfg["duration"] = duration
     built = build_experiment(cfg)
     dists = perturb.distributions()
     trials = [T.draw_trial(built, cfg, dists, 5, i) for i in range(n)]
     plants = []
-    for backend in ("numpy", "numba"):
+    for backend in backends:
         p = T.batch_plant(built, trials)
         p.backend = backend
         plants.append(p)
     return cfg, built, plants
 
 
-@pytest.mark.parametrize("name", ["object-tracking", "hand12-ellipse"])
-def test_numba_moves_the_balls_as_numpy(name):
+@pytest.mark.parametrize("name,backend", [("object-tracking", "numba"), ("hand12-ellipse", "numba"),
+                                          ("object-tracking", "numba-parallel")])
+def test_numba_moves_the_balls_as_numpy(name, backend):
     """Random motor steps (some trials still): p_o and R_po after every hold agree."""
-    _, built, (a, b) = _plants(name, 7)
+    _, built, (a, b) = _plants(name, 7, backends=("numpy", backend))
     assert isinstance(a, BatchKinematicPlant) and a.obj is not None and b.obj is not None
     rng = np.random.default_rng(3)
     for _ in range(15):

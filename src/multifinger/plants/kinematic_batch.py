@@ -141,8 +141,9 @@ def _per_trial(x: Any, N: int, name: str) -> np.ndarray:
 
 
 #: the backends of :class:`BatchKinematicPlant`: "numpy", "numba" (the ``[fast]`` extra:
-#: ``kinematic_batch_fast``'s fused per-trial kernels) or "auto" (numba when installed)
-BACKENDS = ("auto", "numpy", "numba")
+#: ``kinematic_batch_fast``'s fused per-trial kernels, serial), "numba-parallel" (the same
+#: with prange over the trials on numba's threads) or "auto" (serial numba when installed)
+BACKENDS = ("auto", "numpy", "numba", "numba-parallel")
 
 
 def fast_available() -> bool:
@@ -173,7 +174,7 @@ class BatchKinematicPlant:
                  backend: str = "auto"):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        if backend == "numba" and not fast_available():
+        if backend.startswith("numba") and not fast_available():
             raise ValueError("backend 'numba' needs numba: pip install multifinger[fast]")
         self.backend = backend
         self._G_I: np.ndarray | None = None  # G_o of the true grasps at R_po = I (numba)
@@ -289,17 +290,19 @@ class BatchKinematicPlant:
             from . import kinematic_batch_fast as fast
 
             assert self._G_I is not None
+            par = self.backend == "numba-parallel"
             K = self.hand.kernel if self.parameters is None else self.hand.parametric_kernel
             if K.n_theta == 0 and K.n_jc == 0:  # every constraint in closed form: FK in the loop
                 if self._layout is None:
                     self._layout = fast.jh_layout(K, 6 * self.hand.n, self.hand.n_m)
                 Q = self.parameters if self.parameters is not None else np.zeros((self.N, 0))
                 obj.p_o, R_new = fast.move_objects_fk(K, th0, th1, Q, self._layout, self._G_I,
-                                                      g.R_po, obj.p_o, moved)
+                                                      g.R_po, obj.p_o, moved, par)
             else:
                 Jh0 = self._configurations(th0).J_h
                 Jh_mid = self._configurations(0.5 * (th0 + th1)).J_h
-                obj.p_o, R_new = fast.move_objects(Jh0, Jh_mid, self._G_I, g.R_po, obj.p_o, d, moved)
+                obj.p_o, R_new = fast.move_objects(Jh0, Jh_mid, self._G_I, g.R_po, obj.p_o, d,
+                                                   moved, par)
             obj.grasp = g.with_rotation(R_new)
             return
         Jo0 = g.J_o(self._configurations(th0))
@@ -332,8 +335,8 @@ class BatchKinematicPlant:
                 k = G_I.shape[2] // 3
                 if np.allclose(one, _block(R, 2) @ G_I[0] @ _block(R, k).T, rtol=0, atol=1e-12):
                     self._G_I, self._fast = G_I, True
-            if self.backend == "numba" and not self._fast and self.obj is not None:
-                raise ValueError("backend 'numba' moves balls whose contacts turn with them "
+            if self.backend.startswith("numba") and not self._fast and self.obj is not None:
+                raise ValueError(f"backend {self.backend!r} moves balls whose contacts turn with them "
                                  "(point, rigid); these do not")
         return self._fast
 

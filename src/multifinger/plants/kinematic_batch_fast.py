@@ -4,7 +4,9 @@
 Jacobians J_o = G_o J_h per trial (at θ_a and at the midpoint), two quaternion integrations
 of R_po and the midpoint rule on p_o (2.29).  With NumPy that is a few dozen operations on
 stacks of 3 × 3 and 6 × 18 matrices (each a Python-level loop of tiny matrix products); here
-it is one fused loop per trial, ``prange`` over the trials.  The arithmetic is that of the
+it is one fused loop per trial (serial, or ``prange`` over the trials on numba's threads
+with ``parallel=True``: on a loaded machine OpenMP's waiting threads spin and slow the
+NumPy work between the kernels, so serial is the default).  The arithmetic is that of the
 NumPy path — :meth:`GraspBatch.J_o` for contacts whose free motions turn with the object
 (blkdiag(R, R) G_o(I) blkdiag(Rᵀ, …) J_h), :func:`spatial.integrate_rotation_batch`
 (Shepperd's R → q, exact exponential, renormalised) — so the two agree to rounding (the
@@ -116,8 +118,7 @@ def matvec(J, d, r0):
     return out
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
-def _move_objects(Jh0, Jhm, G, R, p, d, moved, p_out, R_out):
+def _move_objects_py(Jh0, Jhm, G, R, p, d, moved, p_out, R_out):
     N, _, n_m = Jh0.shape
     for t in numba.prange(N):
         if not moved[t]:
@@ -136,8 +137,7 @@ def _move_objects(Jh0, Jhm, G, R, p, d, moved, p_out, R_out):
         integrate(R[t], matvec(Jo, d[t], 3), 1.0, R_out[t])
 
 
-@numba.njit(parallel=True, nogil=True)
-def _move_objects_fk(kern, th0, th1, Q, slots, consts, G, R, p, moved, p_out, R_out):
+def _move_objects_fk_py(kern, th0, th1, Q, slots, consts, G, R, p, moved, p_out, R_out):
     """_move_objects with J_h evaluated here: ``kern`` the hand's straight-line kernel
     (θ_a, q) → outputs, ``slots``/``consts`` (6n, n_m) where J_h's entries sit in them."""
     N, n_m = th0.shape
@@ -171,6 +171,14 @@ def _move_objects_fk(kern, th0, th1, Q, slots, consts, G, R, p, moved, p_out, R_
             p_out[t, i] = p[t, i] + v[i]
         integrate(R[t], matvec(Jo, d, 3), 1.0, R_out[t])
 
+
+# each loop twice: serial (the default: no threads, so nothing spins on a loaded machine)
+# and with prange over the trials on numba's threads (parallel=True)
+_KERNELS = {
+    (name, par): numba.njit(parallel=par, nogil=True, cache=cache)(fn)
+    for name, fn, cache in (("move", _move_objects_py, True), ("move_fk", _move_objects_fk_py, False))
+    for par in (False, True)
+}
 
 _HAND_KERNELS: dict[int, tuple[Any, Any]] = {}
 
@@ -206,26 +214,29 @@ def jh_layout(kernel: Any, n_rows: int, n_m: int) -> tuple[np.ndarray, np.ndarra
 
 def move_objects_fk(kernel: Any, th0: np.ndarray, th1: np.ndarray, Q: np.ndarray,
                     layout: tuple[np.ndarray, np.ndarray], G_I: np.ndarray, R: np.ndarray,
-                    p: np.ndarray, moved: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                    p: np.ndarray, moved: np.ndarray,
+                    parallel: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """:func:`move_objects` with J_h at θ_a and at the midpoint evaluated per trial by the
     hand's kernel compiled by numba (``Q`` (N, n_q): each trial's hand parameters, or
     (N, 0) for a kernel without them)."""
     c = np.ascontiguousarray
     p_out, R_out = np.empty(p.shape), np.empty(R.shape)
-    _move_objects_fk(hand_kernel(kernel), c(th0, dtype=float), c(th1, dtype=float),
+    _KERNELS["move_fk", parallel](hand_kernel(kernel), c(th0, dtype=float), c(th1, dtype=float),
                      c(Q, dtype=float), layout[0], layout[1], c(G_I, dtype=float),
                      c(R, dtype=float), c(p, dtype=float), c(moved, dtype=np.bool_), p_out, R_out)
     return p_out, R_out
 
 
 def move_objects(Jh0: np.ndarray, Jh_mid: np.ndarray, G_I: np.ndarray, R: np.ndarray,
-                 p: np.ndarray, d: np.ndarray, moved: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 p: np.ndarray, d: np.ndarray, moved: np.ndarray,
+                 parallel: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(p_o, R_po) after one hold for N trials (midpoint rule on v_o = J_o θ̇, R_po by
     quaternions, 2.29): J_h at θ_a and at the midpoint (N, 6n, n_m), G_o at R_po = I
-    (N, 6, 6n), R_po (N, 3, 3), p_o (N, 3), Δθ_a (N, n_m); unmoved trials are kept."""
+    (N, 6, 6n), R_po (N, 3, 3), p_o (N, 3), Δθ_a (N, n_m); unmoved trials are kept.
+    ``parallel``: the trials over numba's threads (prange)."""
     c = np.ascontiguousarray
     p_out, R_out = np.empty_like(p, dtype=float), np.empty(R.shape)
-    _move_objects(c(Jh0, dtype=float), c(Jh_mid, dtype=float), c(G_I, dtype=float),
+    _KERNELS["move", parallel](c(Jh0, dtype=float), c(Jh_mid, dtype=float), c(G_I, dtype=float),
                   c(R, dtype=float), c(p, dtype=float), c(d, dtype=float),
                   c(moved, dtype=np.bool_), p_out, R_out)
     return p_out, R_out
