@@ -6,7 +6,8 @@ folded away (a palm-aligned finger's rotation is mostly zeros), and :meth:`Tape.
 turns the record into a function.  Compiled for floats (``math.cos``, ``x if c else y``) it
 evaluates one configuration with no NumPy call; compiled for columns (``np.cos``,
 ``np.where``) it evaluates N configurations on (N,) arrays — the same operations in the
-same order.
+same order.  On floats, a temporary used once is written into the expression that uses it
+(:func:`_inline_single_use`: fewer stores and loads, the same floats).
 
 Folding is exact for finite inputs (x·0 = 0, x·1 = x, x + 0 = x, −(−x) = x), which the callers
 check; (a + b) − a is taken as b, which differs from the float difference by at most one
