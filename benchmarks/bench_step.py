@@ -8,7 +8,9 @@ Install the peer first, so that the ratios are never null::
 Figures (µs per call, the best mean over interleaved rounds, so that a load spike on a
 shared machine hits neither side alone; by default on the thread's CPU clock, which does
 not charge a call for the time the process waited for a core — ``--clock wall`` for the
-elapsed time):
+elapsed time; the objects of the set-up — every experiment built — are frozen out of the
+garbage collector's scans, ``gc.freeze()``, so that a step is not charged for scanning
+the other nine experiments' objects; ``--no-freeze`` leaves them in):
 
 * ``fk_us``  — ``hand.configuration(θ_a)`` with the fingertip poses and the three finger
   Jacobians J_f^k made (FK + J_f + J_h, constraints included), against ``rtb_us``, RTB's
@@ -21,12 +23,13 @@ elapsed time):
 Last printed line: one JSON object of the figures (and the 1-minute load average).
 
     python benchmarks/bench_step.py [--repeat 300] [--rounds 30] [--clock cpu|wall]
-                                    [--only EXPERIMENT ...]
+                                    [--no-freeze] [--only EXPERIMENT ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import time
@@ -127,6 +130,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=30, help="interleaved rounds (best kept)")
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="cpu",
                     help="cpu: the thread's CPU time (default; robust to a loaded machine), wall")
+    ap.add_argument("--no-freeze", dest="freeze", action="store_false",
+                    help="leave the set-up's objects to the garbage collector's scans")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="time only these experiments' steps")
     args = ap.parse_args()
     fns = {}
@@ -145,6 +150,9 @@ def main() -> None:
     except ImportError:
         print("roboticstoolbox-python is not installed, so there is no peer and no ratio: "
               "pip install roboticstoolbox-python")
+    if args.freeze:
+        gc.collect()
+        gc.freeze()  # what the set-up made is not rescanned by every collection of the timing
     best = best_of(fns, args.repeat, args.rounds, args.clock)
     figures: dict[str, float | None] = {k: round(v, 2) for k, v in best.items()}
     for name in names:
@@ -161,6 +169,7 @@ def main() -> None:
     else:
         figures.update(rtb_us=None, fk_ratio=None, ratio=None)
     figures["clock"] = args.clock
+    figures["gc_frozen"] = args.freeze
     figures["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(figures))
 
