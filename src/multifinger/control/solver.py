@@ -46,13 +46,12 @@ class _Rows:
     __slots__ = ("constant", "diag", "index", "kind", "sl", "task", "ts", "vr")
 
     def __init__(self, task: Task[Any], ts: Any, sl: slice):
-        from .tasks import ObjectTask, RelativeTask
+        from .references import Constant
+        from .tasks import ObjectTask, RelativeTask, Task
 
         self.task, self.ts, self.sl = task, ts, sl
         # exact types only: a subclass may override the hooks, so it keeps them
-        from .tasks import Task as _Task
-
-        plain = type(task).drift is _Task.drift  # no drift term (3.35)/(3.43)
+        plain = type(task).drift is Task.drift  # no drift term (3.35)/(3.43)
         self.kind = ("relative" if type(task) is RelativeTask and plain else
                      "object" if type(task) is ObjectTask and plain else "task")
         rows = getattr(task, "rows", ()) if self.kind != "task" else ()
@@ -61,9 +60,6 @@ class _Rows:
         # Λ diagonal: Λ ξ̃ = diag(Λ) ⊙ ξ̃ exactly (the other terms of each row are 0·ξ̃_j = 0)
         square = g.ndim == 2 and g.shape[0] == g.shape[1]
         self.diag = np.diag(g).copy() if square and np.array_equal(g, np.diag(np.diag(g))) else None
-        from .references import Constant
-        from .tasks import Task
-
         cls, ref = type(task), ts.reference
         self.constant: tuple[np.ndarray, np.ndarray] | None = None
         self.vr: Callable[[float], tuple[Any, Any]] | None
