@@ -67,13 +67,18 @@ class ContactForces:
     forces in physics), else None (motor currents give only the magnitude); ``source``:
     ``"contact"`` or ``"current"``; ``limit``: the force limits set by the force bytes (N)
     or None; ``status``: the gDT* object status per finger (0 moving, 1/2 stopped by a
-    contact while opening/closing, 3 at request) or None."""
+    contact while opening/closing, 3 at request) or None; ``points`` and ``normals``: where
+    each finger touches the object (m, palm frame, (n, 3)) and the inward unit contact
+    normal there (into the object), normal-force-weighted over the finger's contacts, rows
+    NaN for a finger without contact, when the sensing resolves them (physics), else None."""
 
     normal: np.ndarray
     vectors: np.ndarray | None = None
     source: str = "contact"
     limit: np.ndarray | None = None
     status: np.ndarray | None = None
+    points: np.ndarray | None = None
+    normals: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -223,12 +223,41 @@ class InternalForceTask(Task[ForceMemory]):
         R = memory.odometry.R_po
         return self.estimate.grasp.r_ko @ R.T, self.normals_o @ R.T
 
-    def rows(self, memory: ForceMemory) -> np.ndarray:
-        """E⁺ P_N (m × 3n), or D_n without the projection."""
+    def contact_frame(self, cfg: Configuration, memory: ForceMemory) -> tuple[np.ndarray, np.ndarray]:
+        """(contact points p_k, inward normals n_k), palm frame: the measured ones where the
+        sensing resolves them (``ContactForces.points``/``normals``, physics), per finger
+        the model's (fingertip p_k, R_po n_ko) where it does not or the finger has no contact.
+        Only differences of the points enter (N(A_Pᵀ) does not depend on the origin)."""
+        _, n0 = self._frame(memory)
+        P = np.array(cfg.fingertip_positions, dtype=float).reshape(-1, 3)[:len(n0)]
+        N = n0.copy()
+        f = memory.forces
+        if f is not None and f.points is not None and f.normals is not None:
+            Pm = np.asarray(f.points, dtype=float).reshape(-1, 3)
+            Nm = np.asarray(f.normals, dtype=float).reshape(-1, 3)
+            ok = np.all(np.isfinite(Pm), axis=1) & np.all(np.isfinite(Nm), axis=1)
+            P[ok], N[ok] = Pm[ok], Nm[ok]
+        return P, N / np.linalg.norm(N, axis=1)[:, None]
+
+    def rows(self, memory: ForceMemory, cfg: Configuration | None = None) -> np.ndarray:
+        """The state rows L (m × 3n), ξ_f = L f.  At the model's contacts L = E⁺ P_N (D_n
+        without the projection).  With ``cfg`` and measured contacts (:meth:`contact_frame`),
+        the internal part P_N f is taken at the measured contacts and read in the model's edge
+        coordinates through the per-finger normal forces, L = M⁺ D̂_n P̂_N + (I − M⁺M) Ê⁺ P̂_N,
+        M = D_n E at the model's contacts (the rows the reference's normal forces D_n E ξ_fd
+        are scored in); the part normal forces do not observe (two fingers on one face of a box)
+        is the measured edge tension.  Both reduce to E⁺ P_N at the model's contacts."""
         r, nrm = self._frame(memory)
-        if self.project:
+        if not self.project:
+            return normal_rows(nrm)
+        if cfg is None or memory.forces is None or memory.forces.points is None:
             return np.linalg.pinv(edge_basis(r)) @ internal_projector(r)
-        return normal_rows(nrm)
+        Pm, Nm = self.contact_frame(cfg, memory)
+        Pn = internal_projector(Pm - Pm.mean(axis=0))
+        M = normal_rows(nrm) @ edge_basis(r)
+        Mp = np.linalg.pinv(M, rcond=1e-6)
+        free = np.eye(M.shape[1]) - Mp @ M
+        return Mp @ normal_rows(Nm) @ Pn + free @ np.linalg.pinv(edge_basis(Pm)) @ Pn
 
     def _forces(self, meas: Measurement, memory: ForceMemory) -> np.ndarray:
         if self.valid(meas):
@@ -238,11 +267,13 @@ class InternalForceTask(Task[ForceMemory]):
 
     def grip_force(self, cfg: Configuration, meas: Measurement, memory: ForceMemory) -> float:
         """The grip force g of the sensed forces: the mean normal component of P_N f (of f
-        without the projection)."""
-        r, nrm = self._frame(memory)
+        without the projection), at the measured contacts where they are sensed."""
         f = self._forces(meas, memory)
+        r, nrm = self._frame(memory)
+        if self.project and memory.forces is not None and memory.forces.points is not None:
+            r, nrm = self.contact_frame(cfg, memory)
         if self.project:
-            f = internal_projector(r) @ f
+            f = internal_projector(r - r.mean(axis=0)) @ f
         return float(np.mean(normal_rows(nrm) @ f))
 
     def truth_rows(self, reference: ArrayLike, grips: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -277,9 +308,11 @@ class InternalForceTask(Task[ForceMemory]):
         return self.grip_force(cfg, meas, memory) * self.shares
 
     def state(self, cfg: Configuration, meas: Measurement, memory: ForceMemory) -> np.ndarray:
-        return self.rows(memory) @ self._forces(meas, memory)
+        f = self._forces(meas, memory)
+        return self.rows(memory, cfg) @ f
 
     def jacobian(self, cfg: Configuration, meas: Measurement, memory: ForceMemory) -> np.ndarray:
         memory.odometry.J_o(cfg)  # keep the shared odometry at this configuration
+        self._forces(meas, memory)  # this reading's contacts
         JP = np.vstack([cfg.J_F[k][:3] for k in range(cfg.model.n)])
-        return self.stiffness * (self.rows(memory) @ JP)
+        return self.stiffness * (self.rows(memory, cfg) @ JP)

@@ -263,6 +263,37 @@ class MujocoPlant:
             npad[k] += 1
         return fn, ft, npad, ncon, F, fnt
 
+    def contact_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """(contact point, inward unit normal) per finger (n × 3 each, palm frame): the
+        normal-force-weighted mean over all the finger's contacts with the object, rows
+        NaN for a finger without contact (docs/force.md §2)."""
+        m, d = self.model, self.data
+        n = self.hand.n
+        P, N, w = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
+        if self.ball is not None:
+            f6 = np.zeros(6)
+            for i in range(d.ncon):
+                c = d.contact[i]
+                g1, g2 = int(c.geom1), int(c.geom2)
+                if self._ball_geom not in (g1, g2) or c.dist > 0:
+                    continue
+                kf = self._finger_geom.get(g2 if g1 == self._ball_geom else g1)
+                if kf is None:
+                    continue
+                mujoco.mj_contactForce(m, d, i, f6)
+                if f6[0] <= 0.0:
+                    continue
+                nk = c.frame[:3] if g2 == self._ball_geom else -c.frame[:3]  # finger → object
+                P[kf] += f6[0] * c.pos
+                N[kf] += f6[0] * nk
+                w[kf] += f6[0]
+        P[w <= 0.0] = np.nan
+        N[w <= 0.0] = np.nan
+        ok = w > 0.0
+        P[ok] /= w[ok, None]
+        N[ok] /= np.linalg.norm(N[ok], axis=1)[:, None]
+        return P, N
+
     def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """(normal force, tangential force) summed per pad, n pad contacts per pad, n ball contacts."""
         fn, ft, npad, ncon, _, _ = self._scan()
@@ -341,10 +372,12 @@ class MujocoPlant:
                 truth[f"flim_{k + 1}"] = float(self.force_limit[k])
                 truth[f"gdt_{k + 1}"] = int(self.object_status[k])
                 truth[f"gcu_{k + 1}"] = int(cur[k])
+        cp, cn = self.contact_geometry()
         forces = ContactForces(
             normal=fnt, vectors=F, source="contact",
             limit=None if self.force_limit is None else self.force_limit.copy(),
-            status=None if self.force_limit is None else self.object_status.copy())
+            status=None if self.force_limit is None else self.object_status.copy(),
+            points=cp, normals=cn)
         if self.grasp_record.rel0 is not None:
             o, R = grasp_frame(self._tips())
             truth["drift_mm"] = float(np.linalg.norm(R.T @ (ball - o) - self.grasp_record.rel0) * 1e3)
