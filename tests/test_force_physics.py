@@ -81,6 +81,26 @@ def test_forces_are_reported_with_and_without_the_model(thesis):
         p.close()
 
 
+def test_contact_geometry_lies_on_the_ball(thesis):
+    """Each finger's reported contact point lies on the physics' ball surface and its inward
+    normal points at the ball's centre (oracle: the ball body's position, ``truth_ball_*``)."""
+    hand, th, _ = thesis
+    p = open_plant(hand, h=0.05, theta_a0=th, ball=_ball(), options={"force": 170, "grasp_force": 0, **STIFF})
+    try:
+        m = p.read()
+        f = m.forces
+        assert f is not None and f.points is not None and f.normals is not None
+        c = np.array([m.truth[f"ball_{a}"] for a in "xyz"])
+        d = c - f.points
+        dist = np.linalg.norm(d, axis=1)
+        assert np.all(np.abs(dist - R) < 1.5e-3)  # on the surface, within the contact's penetration
+        cos = np.sum(f.normals * d / dist[:, None], axis=1)
+        assert np.all(cos > np.cos(np.radians(3.0)))  # inward, towards the centre
+        assert np.allclose(np.linalg.norm(f.normals, axis=1), 1.0)
+    finally:
+        p.close()
+
+
 class _Step:
     dim = 1
 
@@ -147,6 +167,25 @@ def test_force_experiment_regulates_the_grip(tmp_path):
     lim = g["force"]["limit_N"]
     assert all(15.0 <= v <= 60.0 for v in lim)
     assert all(v <= L + 1.0 for v, L in zip(g["force"]["grip_max_N"], lim, strict=True))
+
+
+def test_force_experiment_small_ball_within_band(tmp_path):
+    """The 30 mm ball: projected with the model's contact points the physics' grips left the
+    ±2 N band (2.5 N, already within these 12 s); with the measured contacts they stay inside."""
+    from multifinger.experiments.runner import run_experiment
+
+    res = run_experiment("object-tracking-force", tmp_path / "otf30", plant="mujoco",
+                         overrides=["duration=12.0", "object.radius=30"], plots=False,
+                         progress=False)
+    by = {c["metric"]: c for c in res.checks}
+    assert by["grasp.held"]["pass"]
+    assert by["force.truth.max_err_after_settle"]["pass"], by["force.truth.max_err_after_settle"]
+    # oracle independent of the reference's shares: the grips' mean is g = 20 N after the settle
+    log = res.log
+    assert log is not None
+    t = log.column("t")
+    grips = np.column_stack([log.column(f"truth_grip_{k}") for k in (1, 2, 3)])
+    assert np.all(np.abs(grips[t >= 5.0].mean(axis=1) - 20.0) < 2.0)
 
 
 def test_box_and_cylinder_in_the_scene(thesis):
