@@ -15,7 +15,11 @@ grasp map — in its place of the prehension task (3.24–3.28).  Derivation (do
   at j, so t_ij > 0 presses i and j towards each other; for n = 3 the three edges span
   N(A_Pᵀ) and ξ_f = (t_12, t_13, t_23).  Contact forces come from the plant's force sensing
   (:class:`~multifinger.measurement.ContactForces`): vectors where it resolves them
-  (MuJoCo), else the grip magnitudes along the model normals (motor currents).
+  (MuJoCo), else the grip magnitudes along the model normals (motor currents).  Where the
+  plant also reports the contact points and normals (MuJoCo), P_N and the normal forces are
+  taken at the measured contacts and read in the model's edge coordinates
+  (:meth:`InternalForceTask.rows`); the fingers roll on the object, so the grasp's points
+  describe the squeeze only at the start.
 * Compliance model: the fingers and contacts are springs of stiffness K (N/m), and the
   object settles where the wrench balances, so only the internal part of a finger motion
   changes the internal force: ξ̇_f = K E⁺ P_N J_P θ̇_a, J_P the stacked fingertip Jacobians.
