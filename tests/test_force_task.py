@@ -182,3 +182,52 @@ def test_truth_rows_compare_measured_grips_with_what_the_reference_asks(thesis_g
     naive = InternalForceTask("force", GraspEstimate(grasp), grip=Constant([20.0]), project=False)
     ref, true = naive.truth_rows(T, grips)
     assert np.array_equal(ref, T) and np.array_equal(true, grips)
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation about a unit axis (Rodrigues)."""
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+def test_measured_contacts_give_the_normal_forces_the_truth_scores(thesis_grasp):
+    # the fingers have rolled on the ball: each touches it 8-15° away from the grasp's point.
+    # An internal force built by hand at the rolled contacts (edge tensions along the lines
+    # between them) plus forces holding a 0.2 kg ball: the state read at the measured contacts
+    # asks, through truth_rows, exactly the normal forces n̂_k · f_k of that internal force
+    hand, th, grasp, c = thesis_grasp
+    task = InternalForceTask("force", GraspEstimate(grasp), grip=Constant([20.0]))
+    cfg = hand.configuration(th)
+    r0 = grasp.r_ko @ grasp.R_po.T
+    axes = [np.array([1.0, 0.2, 0.0]), np.array([0.0, 1.0, 0.5]), np.array([0.3, -0.4, 1.0])]
+    r = np.array([_rot(a, np.radians(d)) @ rk for a, d, rk in zip(axes, (12.0, 8.0, 15.0), r0, strict=True)])
+    n = -r / np.linalg.norm(r, axis=1)[:, None]
+    f_int = np.zeros((3, 3))
+    for tij, (i, j) in zip((9.0, 11.0, 4.0), ((0, 1), (0, 2), (1, 2)), strict=True):
+        d = (r[j] - r[i]) / np.linalg.norm(r[j] - r[i])
+        f_int[i] += tij * d
+        f_int[j] -= tij * d
+    want = np.einsum("kj,kj->k", n, f_int)
+    ext = np.linalg.lstsq(contact_map(r).T, np.array([0, 0, 0.2 * 9.81, 0, 0, 0]), rcond=None)[0]
+    f = f_int.reshape(-1) + ext
+    assert np.allclose(_wrench(r, f)[:3], [0, 0, 0.2 * 9.81])
+    sensed = ContactForces(normal=normal_rows(n) @ f, vectors=f.reshape(3, 3),
+                           points=np.asarray(c) + r, normals=n)
+    meas = Measurement(0.0, th, forces=sensed)
+    xi = task.state(cfg, meas, task.start(cfg, meas, RunState()).memory)
+    ref, _ = task.truth_rows(xi[None, :], want[None, :])
+    assert np.allclose(ref[0], want, atol=1e-9)
+    # read at the grasp's contacts (no positions sensed) the same forces ask for other ones
+    blind = ContactForces(normal=sensed.normal, vectors=sensed.vectors)
+    mb = Measurement(0.0, th, forces=blind)
+    xb = task.state(cfg, mb, task.start(cfg, mb, RunState()).memory)
+    assert np.max(np.abs(task.truth_rows(xb[None, :], want[None, :])[0][0] - want)) > 0.3
+    # a finger without a measured contact falls back to the model's point and normal
+    pts = np.asarray(c) + r
+    pts[2] = np.nan
+    part = ContactForces(normal=sensed.normal, vectors=sensed.vectors, points=pts, normals=n)
+    mp = Measurement(0.0, th, forces=part)
+    P, N = task.contact_frame(cfg, task.start(cfg, mp, RunState()).memory)
+    assert np.allclose(P[2], cfg.fingertip_positions[2]) and np.allclose(N[2], -r0[2] / np.linalg.norm(r0[2]))
+    assert np.allclose(P[:2], pts[:2]) and np.allclose(N[:2], n[:2])
