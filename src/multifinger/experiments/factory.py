@@ -175,10 +175,25 @@ def build_experiment(config: dict) -> Built:
                  motion)
 
 
+#: the plants that model 4.2.3's rig (the fingers at full opening, the ball held until the
+#: hand regrasps it): kinematic (plants.kinematic.HeldBall), MuJoCo (a weld, start "open")
+#: and the emulator (its contact model holds the ball, :class:`_ModelObject` releases it)
+RIG_PLANTS = ("kinematic", "mujoco", "emulator")
+
+
 def starts_open(built: Built, kind: str) -> bool:
-    """True when plant ``kind`` starts this experiment open, the rig holding the ball (only
-    the kinematic plant models the rig; the others start on the ad-hoc grasp)."""
-    return kind == "kinematic" and built.theta_open is not None
+    """True when plant ``kind`` starts this experiment open, the rig holding the ball (the
+    real gripper and a MuJoCo plant opened with ``start = "grasped"`` start on the ad-hoc
+    grasp)."""
+    return kind in RIG_PLANTS and built.theta_open is not None and built.start_references is not None
+
+
+def rig_references(built: Built, theta_grasp: np.ndarray) -> dict[str, refs.Reference]:
+    """ξ_rd of 4.2.3, "the initial relative positions, obtained when the object was grasped":
+    each reference-less relative task's ξ_r at the plant's own ad-hoc grasp θ_a."""
+    cfg = built.hand.configuration(np.asarray(theta_grasp, dtype=float), policy="clip")
+    return {task.name: refs.Constant(cfg.p_r[task.rows]) for task in built.tasks
+            if isinstance(task, RelativeTask) and task.reference is None}
 
 
 def make_task(t: dict, where: str, hand: HandModel, estimate: GraspEstimate | None,
@@ -365,14 +380,29 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
         for key in ("actuator", "resync_tol"):  # the gripper model and the driver's mapping
             if key in pc and (key == "resync_tol" or kind == "emulator"):
                 options.setdefault(key, pc[key])
+        rig = None
+        start = built.theta_a0
+        if kind == "emulator" and built.theta_open is not None and "object" not in options:
+            # 4.2.3: the fingers at full opening, the rig holding the ball until the regrasp
+            from ..hardware.emulator import HeldSphere
+
+            assert built.ball is not None
+            rig = HeldSphere(built.ball["center"], built.ball["radius"],
+                             fingertips=lambda th: built.hand.configuration(
+                                 th, policy="clip").fingertip_positions)
+            options["object"] = rig
+            start = built.theta_open
+        elif built.theta_open is not None:  # the real gripper (or another contact model): no rig
+            built.start_references = None
         try:
-            plant = robotiq.open_plant(kind, h=built.h, theta_a0=built.theta_a0, hand=built.hand,
-                                       **options)
+            plant = robotiq.open_plant(kind, h=built.h, theta_a0=start, hand=built.hand, **options)
         except BaseException:
             _close_sensor(sensor)  # a device camera opened above is released
             _close_sensor(recorder)
             raise
-        return _ModelObject(plant, built, sensor, recorder)
+        oc = built.config.get("object", {})
+        return _ModelObject(plant, built, sensor, recorder, rig=rig,
+                            tol=float(oc.get("contact_tol", 0.5)) * MM + byte_travel(built))
     if kind == "mujoco":
         from ..plants import mujoco as mj
 
@@ -385,6 +415,8 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
                               "a [camera] needs one")
         # rendered: MuJoCo's renderer supplies the RGB-D frames (not the numpy renderer)
         options = {**force_setup.plant_options(pc), **options}  # the CLI's options win
+        if built.theta_open is not None:  # 4.2.3: the weld holds the ball until the regrasp
+            options.setdefault("start", "open")
         plant = mj.open_plant(built.hand, h=built.h, theta_a0=built.theta_a0, ball=built.ball,
                               sensor=None if rendered else sensor,
                               camera=built.camera if rendered else None,
@@ -393,6 +425,9 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
             from ..vision.record import FrameRecorder
 
             plant.sensor.frame_sink = FrameRecorder(record).write
+        if built.theta_open is not None:  # ξ_rd is physics' own ad-hoc grasp (squeeze included)
+            built.start_references = (rig_references(built, plant.acquisition["theta_a_squeezed"])
+                                      if plant.rig is not None else None)
         tcfg = {t["name"]: t for t in built.config.get("tasks", [])}
         for task in built.tasks:  # lets the plant score the ball's true tracking error
             if isinstance(task, ObjectTask) and task.reference is not None:
@@ -428,6 +463,23 @@ def _move_rendered(sensor: Any, built: Built) -> None:
     sensor.set_motion(built.camera_motion, marker, tracker)
 
 
+def byte_travel(built: Built) -> float:
+    """The largest fingertip travel (m) of one position byte of a finger motor at the ad-hoc
+    grasp: a byte request rounded short of the surface leaves the fingertip up to this far off
+    it, so the emulator's rig counts a finger within contact_tol + this as touching."""
+    from ..hardware.bytemap import POS_GAIN
+
+    hand = built.hand
+    tips0 = hand.configuration(built.theta_a0, policy="clip").fingertip_positions
+    out = 0.0
+    for k in range(hand.n_m - 1):
+        th = built.theta_a0.copy()
+        th[k] += abs(float(POS_GAIN[k]))
+        tips = hand.configuration(th, policy="clip").fingertip_positions
+        out = max(out, float(np.max(np.linalg.norm(tips - tips0, axis=1))))
+    return out
+
+
 class _ModelObject:
     """Wraps a hardware plant that knows only θ_a: the ball pose is estimated from the
     fingertips through the grasp (rigid grasp), so a camera can see it.
@@ -436,13 +488,35 @@ class _ModelObject:
     the position bytes, the ball where the grasp puts it on those fingertips, at the run's
     time (s since the first read, the log's clock — so recorded frames carry the log's
     times and a replay lines up with the run).  A source camera (replay, a device) uses
-    only that time."""
+    only that time.
 
-    def __init__(self, plant, built: Built, sensor, recorder=None):
+    With ``rig`` (the emulator's :class:`~multifinger.hardware.emulator.HeldSphere`, 4.2.3's
+    start): the ball stays at its centre while the rig holds it; once every finger touches it
+    (its gDT reports the contact, or its fingertip is within ``tol`` m of the surface) the rig
+    lets go and from then the ball follows the fingertips through the grasp they made."""
+
+    def __init__(self, plant, built: Built, sensor, recorder=None, rig=None, tol: float = 0.5e-3):
         self.plant, self.built, self.sensor, self.recorder = plant, built, sensor, recorder
         self.hand = built.hand
         self.h = plant.h
         self._t0: float | None = None
+        self.rig, self.tol = rig, float(tol)
+        self.grasp = built.grasp
+        self.regrasp: dict | None = None if rig is None else {"at": None}
+
+    def _rig_release(self, m, tips: np.ndarray) -> None:
+        """Release the rig's ball once every finger touches it; the grasp is where they do."""
+        assert self.rig is not None and self.regrasp is not None
+        c = self.rig.center
+        gaps = np.linalg.norm(tips - c, axis=1) - self.rig.radius
+        contact = tuple(m.truth.get("contact", (False,) * 3))[:3]
+        if all(bool(contact[k]) or gaps[k] <= self.tol for k in range(3)):
+            self.rig.release()
+            oc = self.built.config.get("object", {})
+            self.grasp = Grasp.from_contacts(tips, c, np.eye(3), contacts=oc.get("contacts", "point"))
+            self.regrasp.update(at=m.t, contact_gaps_mm=(gaps * 1e3).tolist(),
+                                contacts_mm=((tips - c) * 1e3).tolist(),
+                                contact_status=[bool(v) for v in contact])
 
     def read(self):
         from ..measurement import Measurement
@@ -453,7 +527,13 @@ class _ModelObject:
             return Measurement(m.t, m.theta_a, m.image, m.truth, m.forces)
         assert self.built.ball is not None
         cfg = self.hand.configuration(m.theta_a, policy="clip")
-        p_o = self.built.grasp.object_position(cfg.fingertip_positions)
+        if self.rig is not None and self.rig.holding:
+            self._rig_release(m, cfg.fingertip_positions)
+        if self.rig is not None and self.rig.holding:
+            p_o = self.rig.center.copy()  # the rig holds it where it was grasped
+        else:
+            assert self.grasp is not None
+            p_o = self.grasp.object_position(cfg.fingertip_positions)
         image = m.image
         if self.sensor is not None and image is None:
             if self._t0 is None:
@@ -462,6 +542,8 @@ class _ModelObject:
                                               float(m.t) - self._t0))
         truth = dict(m.truth)
         truth.update(ball_x=p_o[0], ball_y=p_o[1], ball_z=p_o[2])
+        if self.rig is not None:  # 1 while the rig (not the hand) holds the ball
+            truth["rig"] = int(self.rig.holding)
         return Measurement(m.t, m.theta_a, image, truth, m.forces)
 
     def command(self, u):
@@ -480,4 +562,6 @@ class _ModelObject:
         if self.sensor is not None and hasattr(self.sensor, "frames"):  # frames the camera took
             out.update(camera_frames=int(self.sensor.frames),
                        camera_dropouts=int(getattr(self.sensor, "dropouts", 0)))
+        if self.regrasp is not None:  # as plants.kinematic: when and where the hand regrasped
+            out["regrasp"] = dict(self.regrasp)
         return out

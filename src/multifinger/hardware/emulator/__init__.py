@@ -21,7 +21,7 @@ TCP on loopback), :mod:`.device` (:class:`Emulator`, all of it together), :mod:`
 from ..address import bind_address, parse_hostport
 from ..modbus import BITS_PER_CHAR, SILENT_CHARS, rtu_bus_time
 from .cli import cli_main
-from .contact import ContactFn, contact_at_bytes, hand_model_fingertips, sphere_contact
+from .contact import ContactFn, HeldSphere, contact_at_bytes, hand_model_fingertips, sphere_contact
 from .device import Emulator
 from .gripper import MODE_SCISSOR_BYTE, GripperModel
 from .servers import RtuServer, TcpServer
@@ -29,7 +29,7 @@ from .service import EmulatorStats, FaultInjector, RegisterServer
 
 __all__ = [
     "BITS_PER_CHAR", "MODE_SCISSOR_BYTE", "SILENT_CHARS", "ContactFn", "Emulator",
-    "EmulatorStats", "FaultInjector", "GripperModel", "RegisterServer", "RtuServer",
+    "EmulatorStats", "FaultInjector", "GripperModel", "HeldSphere", "RegisterServer", "RtuServer",
     "TcpServer", "bind_address", "cli_main", "contact_at_bytes", "hand_model_fingertips",
     "parse_hostport", "rtu_bus_time", "sphere_contact",
 ]

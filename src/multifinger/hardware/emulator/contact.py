@@ -55,3 +55,26 @@ def hand_model_fingertips() -> FingertipFn:
     """Fingertip positions of the Robotiq 3F hand model (thesis §2.6 forward kinematics)."""
     hand = robotiq3f()
     return lambda th: hand.configuration(th).fingertip_positions
+
+
+class HeldSphere:
+    """Contact model of thesis 4.2.3's rig: a ball held fixed at ``center`` until the hand has
+    regrasped it.  While :attr:`holding`, finger k stops where its fingertip reaches the
+    surface (:func:`sphere_contact`); after :meth:`release` the ball moves with the fingers
+    (the rigid grasp of the model) and stops none of them.  The rig's operator — the plant
+    side, which sees the fingers' contact status — calls :meth:`release`."""
+
+    def __init__(self, center: ArrayLike, radius: float, fingertips: FingertipFn | None = None):
+        self._touch = sphere_contact(center, radius, fingertips)
+        self.center = np.asarray(center, float)
+        self.radius = float(radius)
+        self.holding = True
+
+    def __call__(self, theta_a: np.ndarray) -> np.ndarray:
+        if not self.holding:
+            return np.zeros(3, dtype=bool)
+        return self._touch(theta_a)
+
+    def release(self) -> None:
+        """The rig lets go: from now the hand alone holds the ball."""
+        self.holding = False

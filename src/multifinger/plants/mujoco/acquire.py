@@ -179,6 +179,9 @@ def acquire(plant: MujocoPlant) -> None:
     # 3. hold briefly, release the weld, settle with u = 0
     plant.advance(np.zeros(hand.n_m), max(1, int(round(0.05 / plant.dt))))
     acq["fn_welded"] = plant.contacts()[0].tolist()
+    if po.start == "open":  # 4.2.3: open the hand, the rig keeps the ball until the regrasp
+        open_on_rig(plant, acq)
+        return
     plant.hold_ball(False)
     rec = plant.grasp_record
     i0 = len(rec)
@@ -205,6 +208,27 @@ def acquire(plant: MujocoPlant) -> None:
         plant.object_status[:] = DT_AT_REQUEST
         plant.object_status[plant.stopped] = DT_CONTACT_CLOSING
     plant.acquisition = acq
+    plant.begin_experiment()
+
+
+def open_on_rig(plant: MujocoPlant, acq: dict[str, Any]) -> None:
+    """Thesis 4.2.3's start after the ad-hoc grasp: "the fingers are set to full opening (each
+    finger's private motors at their lower limit, the scissor kept), and the object is held
+    fixed on the same position" (the weld stays on) for ``settle`` s; then t = 0.  The plant
+    releases the weld once every pad presses the ball with ``release_force``
+    (:meth:`MujocoPlant.begin_rig`)."""
+    hand = plant.hand
+    th = plant.theta_a.copy()
+    for mot in plant.private:
+        th[mot] = hand.motor_lower[mot]
+    plant.theta_a = th
+    plant.set_joints(th)  # at rest, fully open: no finger is near the welded ball
+    plant.advance(np.zeros(hand.n_m), max(1, int(round(plant.opt.settle / plant.dt))))
+    acq["theta_a_open"] = th.tolist()
+    acq["lost_during_settle"] = False
+    plant.acquisition = acq
+    plant.grasp_record.restart(ball0=None, rel0=None, lost=False)  # no loss rules while held
+    plant.begin_rig()
     plant.begin_experiment()
 
 

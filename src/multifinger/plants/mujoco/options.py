@@ -40,6 +40,12 @@ class PhysicsOptions:
     #: (byte, N) points of the force-limit curve; None = the manual's end points
     force_curve: list[list[float]] | tuple[tuple[float, float], ...] | None = None
     squeeze_max: float = 0.03  # m: force model, most fingertip travel past contact in acquisition
+    #: "grasped": the experiment starts on the acquired grasp; "open" (thesis 4.2.3): after the
+    #: acquisition (the ad-hoc grasp) the fingers are set to full opening and the rig (the weld)
+    #: holds the ball where it was grasped until the hand has regrasped it
+    start: str = "grasped"
+    #: N: start "open": the rig lets the ball go once every pad presses it with at least this
+    release_force: float = 1.0
 
 
 def split_options(options: PhysicsOptions | dict[str, Any] | None
@@ -78,6 +84,10 @@ def split_options(options: PhysicsOptions | dict[str, Any] | None
         po.force_curve = tuple((float(b), float(f)) for b, f in po.force_curve)
     if not (np.isfinite(po.squeeze_max) and po.squeeze_max > 0):
         raise ValueError(f"physics option squeeze_max must be > 0, got {po.squeeze_max!r}")
+    if po.start not in ("grasped", "open"):
+        raise ValueError(f"physics option start must be 'grasped' or 'open', got {po.start!r}")
+    if not (np.isfinite(po.release_force) and po.release_force > 0):
+        raise ValueError(f"physics option release_force must be > 0 N, got {po.release_force!r}")
     if po.settle < 0:
         raise ValueError(f"physics option settle must be ≥ 0, got {po.settle!r}")
     return po, mj

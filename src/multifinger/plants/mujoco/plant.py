@@ -123,6 +123,8 @@ class MujocoPlant:
         # object tasks scored on the real ball: name -> (reference, rows, tol, settle)
         self._truth_tasks: dict[str, tuple[Callable[[float], Any], list[int] | None, float | None, float]] = {}
         self.acquisition: dict[str, Any] = {}
+        #: start "open" (4.2.3): the rig's record — holding, released_at, … (None: no rig)
+        self.rig: dict[str, Any] | None = None
         self._wall = 0.0
         self.video_path: str | None = None
         self.closed = False
@@ -309,6 +311,32 @@ class MujocoPlant:
         """Switch the weld that holds the ball in place during acquisition."""
         self.data.eq_active[self._weld] = 1 if on else 0
 
+    def begin_rig(self) -> None:
+        """The rig holds the ball (the weld on) from t = 0 until every pad presses it with
+        ``release_force``; :meth:`_observe` then releases it (thesis 4.2.3's start)."""
+        # the rig is rigid: the weld as stiff as MuJoCo allows (time constant 2 timesteps) and
+        # hard at any violation, so pads pressing the held ball barely move it
+        self.model.eq_solref[self._weld] = (2 * self.dt, 1.0)
+        self.model.eq_solimp[self._weld, :3] = (0.99, 0.999, 1e-4)
+        self.hold_ball(True)
+        self.rig = {"holding": True, "released_at": None, "release_force_N": self.opt.release_force,
+                    "ball_start": self.ball_position().tolist(), "ball_moved_max_mm": 0.0,
+                    "fn_at_release": None, "theta_a_at_release": None}
+
+    def _rig_step(self, t: float, ball: np.ndarray, fn: np.ndarray, npad: np.ndarray) -> None:
+        """While the rig holds the ball: how far it moved; release it once the grip is
+        established (every pad in contact with at least ``release_force`` N)."""
+        rig = self.rig
+        assert rig is not None
+        moved = float(np.linalg.norm(ball - np.asarray(rig["ball_start"])) * 1e3)
+        rig["ball_moved_max_mm"] = max(rig["ball_moved_max_mm"], moved)
+        if np.all(npad > 0) and np.all(fn >= self.opt.release_force):
+            self.hold_ball(False)
+            o, R = grasp_frame(self._tips())
+            self.grasp_record.release(t, ball, R.T @ (ball - o))
+            rig.update(holding=False, released_at=t, fn_at_release=fn.tolist(),
+                       theta_a_at_release=self.theta_a.tolist())
+
     def ball_position(self) -> np.ndarray:
         """The ball centre (palm frame, m)."""
         return self.data.xpos[self._ball_body].copy()
@@ -338,6 +366,8 @@ class MujocoPlant:
         pads, other = cone_usage(self.model, self.data, self._ball_geom, self._pad, self.hand.n)
         self.grasp_record.add(t, ball, fn, ft, npad, ncon, still, R.T @ (ball - o),
                               cone=np.append(pads, other))
+        if self.rig is not None and self.rig["holding"]:
+            self._rig_step(t, ball, fn, npad)
 
     # --------------------------------------------------------------- Plant seam
     @property
@@ -362,6 +392,8 @@ class MujocoPlant:
             "n_contacts": int(ncon), "n_pad_contacts": int(npad.sum()),
             "held": int(self.lost_at is None),
         }
+        if self.rig is not None:  # 1 while the rig (not the hand) holds the ball
+            truth["rig"] = int(self.rig["holding"])
         for k in range(self.hand.n):
             truth[f"fn_{k + 1}"] = float(fn[k])
             truth[f"ft_{k + 1}"] = float(ft[k])
@@ -381,6 +413,8 @@ class MujocoPlant:
         if self.grasp_record.rel0 is not None:
             o, R = grasp_frame(self._tips())
             truth["drift_mm"] = float(np.linalg.norm(R.T @ (ball - o) - self.grasp_record.rel0) * 1e3)
+        elif self.rig is not None:  # no grasp yet to drift in (the columns stay the same)
+            truth["drift_mm"] = float("nan")
         image = None
         if isinstance(self.sensor, MujocoCamera):
             image = self.sensor.measure()  # MuJoCo renders the frame of this very state
@@ -468,6 +502,10 @@ class MujocoPlant:
             "duration": float(t[-1]) if t else 0.0,
             "acquisition": self.acquisition,
         }
+        if self.rig is not None:  # start "open": the hand must have regrasped the ball
+            g["rig"] = dict(self.rig)
+            if self.rig["released_at"] is None:
+                g["held"] = False  # the rig held it all along: the hand never did
         if self.force_limit is not None:
             assert self.force_bytes is not None
             lim = self.force_limit

@@ -66,6 +66,7 @@ class GraspRecord:
         self.lost_at: float | None = None
         self.ball0: np.ndarray | None = None  # the drop test measures from here
         self.rel0: np.ndarray | None = None  # ball in the grasp frame at t = 0 (drift origin)
+        self.held_from = 0.0  # run time from which the hand holds the ball (a rig's release)
         self._no_pad_since: float | None = None
 
     def __len__(self) -> int:
@@ -75,13 +76,23 @@ class GraspRecord:
         """Forget the samples (the loss state is kept)."""
         self.samples = {k: [] for k in KEYS}
 
-    def restart(self, ball0: np.ndarray, rel0: np.ndarray | None, lost: bool) -> None:
+    def restart(self, ball0: np.ndarray | None, rel0: np.ndarray | None, lost: bool) -> None:
         """Start the experiment's record: no samples, drift measured from ``rel0``, drops
-        from ``ball0``; ``lost``: the ball was already lost (at t = 0)."""
+        from ``ball0`` (None: a rig holds the ball, no loss rules until :meth:`release`);
+        ``lost``: the ball was already lost (at t = 0)."""
         self.clear()
+        self.held_from = 0.0
         self.ball0 = ball0
         self.rel0 = rel0
         self.lost_at = 0.0 if lost else None
+        self._no_pad_since = None
+
+    def release(self, t: float, ball0: np.ndarray, rel0: np.ndarray) -> None:
+        """The rig let the ball go at run time ``t``: from now the hand holds it, the loss
+        rules apply (drops measured from ``ball0``) and drift is measured from ``rel0``."""
+        self.held_from = float(t)
+        self.ball0 = np.asarray(ball0, dtype=float).copy()
+        self.rel0 = np.asarray(rel0, dtype=float).copy()
         self._no_pad_since = None
 
     def add_time(self, t: float) -> None:
@@ -157,11 +168,14 @@ def true_error_figures(rec: GraspRecord, ref: Callable[[float], Any], rows: list
 def score(rec: GraspRecord, g: dict[str, Any], *, n: int, mu: float,
           ref: Callable[[float], Any] | None, ref_rows: list[int] | None,
           settle: dict[str, Any]) -> None:
-    """Fill ``g`` with the grasp metrics of the held phase (up to ``lost_at``): drift of the
-    ball in the grasp frame, its rate in still phases, pad forces, friction used (ft/fn
-    against μ), contacts and, with a reference ``ref`` (rows ``ref_rows``), the ball's true
+    """Fill ``g`` with the grasp metrics of the held phase (from ``held_from``, up to
+    ``lost_at``): drift of the ball in the grasp frame, its rate in still phases, pad
+    forces, friction used (ft/fn against μ), contacts and, with a reference ``ref`` (rows ``ref_rows``), the ball's true
     tracking error.  ``settle``: the acquisition's settle drift figures."""
-    L = rec.samples
+    L0 = rec.samples
+    beg = int(np.searchsorted(np.asarray(L0["t"]), rec.held_from - 1e-12))  # a rig's hold: not the hand's
+    beg = min(beg, max(len(L0["t"]) - 1, 0))
+    L = {k: v[beg:] for k, v in L0.items()}
     t = np.asarray(L["t"])
     end = len(t) if rec.lost_at is None else int(np.searchsorted(t, rec.lost_at))
     end = max(end, 1)
