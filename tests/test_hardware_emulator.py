@@ -715,3 +715,59 @@ def test_tcp_ipv6_loopback():
         assert addr == "::1" and emu.tcp.sock.family == socket.AF_INET6
         with Robotiq3F.tcp("::1", port) as drv:
             assert drv.activate(timeout=3).activated
+
+
+# --------------------------------------------------------------- 4.2.3's rig on the emulator
+def test_held_sphere_stops_fingers_only_while_the_rig_holds_it():
+    """Oracle: the sphere's geometry (|p_k − c| ≤ r) through the hand model's FK."""
+    from multifinger.hardware.emulator import HeldSphere
+    from multifinger.model.robotiq3f import robotiq3f
+
+    hand = robotiq3f()
+    th_in = np.array([1.2, 1.2, 1.2, -0.152])  # closed past any ball of r = 36.2 mm at 100 mm
+    tips = hand.configuration(th_in, policy="clip").fingertip_positions
+    c = np.array([0.0, 0.0, 0.1])
+    inside = np.linalg.norm(tips - c, axis=1) <= 0.0362
+    rig = HeldSphere(c, 0.0362)
+    np.testing.assert_array_equal(rig(th_in), inside)
+    np.testing.assert_array_equal(rig(th_in), sphere_contact(c, 0.0362)(th_in))
+    rig.release()
+    assert not rig(th_in).any() and not rig.holding
+
+
+@pytest.mark.timeout(120)
+def test_object_tracking_on_the_emulator_starts_open_on_the_rig_and_regrasps(tmp_path):
+    """The emulator (bytes, 10 Hz, RTU wire time) starts 4.2.3 open with the ball on the rig:
+    oracles are the logged motor bytes through the hand model's FK and the sphere — while the
+    rig holds the ball it stays at its centre and no fingertip enters it by more than the
+    byte rounding; the regrasp happens with every fingertip on the surface; after it the ball
+    rides with the fingertips (rigid grasp, R_po = I: a constant offset from their centroid)."""
+    from multifinger.experiments.factory import build_experiment, byte_travel
+    from multifinger.experiments.run import run_experiment
+    from multifinger.experiments.runner import load_config
+
+    built = build_experiment(load_config("object-tracking"))
+    c, r = built.ball["center"], built.ball["radius"]
+    tol = 0.5e-3 + byte_travel(built)
+    res = run_experiment("object-tracking", tmp_path,
+                         overrides=["duration=2.5", "tasks.object.reference.blend=3.0"],
+                         plant="emulator", plots=False, report=False)
+    reg = res.metrics["regrasp"]
+    assert reg["at"] is not None and reg["at"] < 2.0
+    rows = res.log.rows
+    th = np.array([[row[f"theta_a_{i}"] for i in range(4)] for row in rows])
+    np.testing.assert_allclose(th[0, :3], built.hand.motor_lower[:3], atol=0.01)  # full opening
+    tips = np.array([built.hand.configuration(t, policy="clip").fingertip_positions for t in th])
+    ball = np.array([[row[f"truth_ball_{a}"] for a in "xyz"] for row in rows])
+    rig = np.array([row["truth_rig"] for row in rows])
+    assert rig[0] == 1 and rig[-1] == 0 and np.all(np.diff(rig) <= 0)  # released once
+    held = rig == 1
+    np.testing.assert_allclose(ball[held], np.broadcast_to(c, ball[held].shape), atol=1e-12)
+    gaps = np.linalg.norm(tips - c, axis=2) - r
+    assert gaps[held].min() > -byte_travel(built)  # stopped on the surface (byte rounding)
+    k = int(np.argmin(held))  # the first reading after the rig let go
+    assert np.all(gaps[k] <= tol)  # every finger touching: the grip established
+    np.testing.assert_allclose(ball[k], c, atol=1e-12)  # let go where it was held
+    off = ball[k:] - tips[k:].mean(axis=1)  # the ball rides with the fingertips' centroid
+    np.testing.assert_allclose(off, np.broadcast_to(off[0], off.shape), atol=1e-9)
+    assert np.ptp(ball[k:, 1]) > 1e-3  # and it did move with them

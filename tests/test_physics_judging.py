@@ -118,11 +118,14 @@ def test_the_torsional_term_of_a_held_torque_is_the_closed_form():
 def test_grasp_margin_is_zero_on_the_cone_and_positive_with_high_friction(tmp_path):
     # object-tracking, 2 s: at μ = 0.2 the contacts sit on their cones (the torsional term
     # included); centred with μ = 3 no contact reaches its cone
+    # (on the acquired grasp, plant.physics.start = "grasped": the hold, not the regrasp)
     rc = main(["run", "object-tracking", "--plant", "mujoco", "--set", "object.friction=0.2",
-               "--set", "duration=2", "--out", str(tmp_path / "low"), "--quiet", "--no-plots"])
+               "--set", "duration=2", "--set", "plant.physics.start=grasped",
+               "--out", str(tmp_path / "low"), "--quiet", "--no-plots"])
     low = json.loads((tmp_path / "low" / "metrics.json").read_text())["grasp"]
     main(["run", "object-tracking", "--plant", "mujoco", "--set", "object.friction=3.0",
           "--set", "object.center=[0.0, 0.0, 100.0]", "--set", "duration=2",
+          "--set", "plant.physics.start=grasped",
           "--out", str(tmp_path / "high"), "--quiet", "--no-plots"])
     high = json.loads((tmp_path / "high" / "metrics.json").read_text())["grasp"]
     assert rc in (0, 1)
@@ -136,9 +139,11 @@ def test_grasp_margin_is_zero_on_the_cone_and_positive_with_high_friction(tmp_pa
 
 
 def test_a_dropped_ball_fails_the_run_at_the_command_line(tmp_path, capsys):
-    # μ = 0.05 (the issue's case): the ball slides out of the squeeze in the settle
+    # μ = 0.05 (the issue's case) on the acquired grasp: the ball slides out of the squeeze in
+    # the settle
     rc = main(["run", "object-tracking", "--plant", "mujoco", "--set", "object.friction=0.05",
-               "--set", "duration=3", "--out", str(tmp_path), "--quiet", "--no-plots"])
+               "--set", "duration=3", "--set", "plant.physics.start=grasped",
+               "--out", str(tmp_path), "--quiet", "--no-plots"])
     out = capsys.readouterr().out
     g = json.loads((tmp_path / "metrics.json").read_text())["grasp"]
     # oracle, independent of the plant's loss rules: the logged ball centre is far below
@@ -156,6 +161,7 @@ def test_a_dropped_ball_fails_the_run_at_the_command_line(tmp_path, capsys):
 
 def test_a_held_ball_passes_and_tracking_is_scored_on_the_real_ball(tmp_path, capsys):
     rc = main(["run", "object-tracking", "--plant", "mujoco", "--set", "duration=4",
+               "--set", "plant.physics.start=grasped",
                "--out", str(tmp_path), "--quiet", "--no-plots"])
     out = capsys.readouterr().out
     met = json.loads((tmp_path / "metrics.json").read_text())
@@ -233,3 +239,156 @@ def test_reproduce_on_the_emulator_skips_the_12dof_hand_and_runs_the_gripper(tmp
     met = json.loads((tmp_path / "finger-tracking" / "metrics.json").read_text())
     assert met["completed"] is True and met["plant"] == "emulator"
     assert met["steps"] >= 10  # 1 s at h = 0.1 s, through the Modbus bytes
+
+
+# --------------------------------------------------------------- 4.2.3's rig start on MuJoCo
+def _rig_plant(**opts):
+    """A Robotiq pinch on a 0.05 kg ball of μ = 1 at (0, 0, 100) mm, started open on the rig."""
+    from multifinger.model.robotiq3f import robotiq3f
+    from multifinger.physics_study import default_grasp
+    from multifinger.plants.mujoco import open_plant
+
+    hand = robotiq3f()
+    ta0, c = default_grasp(hand, 0.0362, theta_scissor=-0.152)
+    ball = {"radius": 0.0362, "center": tuple(c), "mass": 0.05, "friction": 1.0}
+    return hand, c, open_plant(hand, h=0.05, theta_a0=ta0, ball=ball,
+                               options={"start": "open", **opts})
+
+
+def test_rig_holds_the_ball_until_the_hand_regrasps_it_and_then_the_hand_holds_it():
+    """Oracle: the ball's own position (MuJoCo's free body) and the pad forces — not the
+    controller.  Fully open at t = 0 with the ball where it was grasped; a plain P-law on the
+    motors back to the ad-hoc grasp (what ξ_rd asks) closes the hand; the rig lets go once
+    every pad presses with release_force, and the ball then stays in the hand."""
+    hand, c, p = _rig_plant()
+    try:
+        acq = p.acquisition
+        grasp_ta = np.array(acq["theta_a_squeezed"])
+        m0 = p.read()
+        np.testing.assert_allclose(m0.theta_a[:3], hand.motor_lower[:3])  # full opening
+        assert m0.truth["rig"] == 1 and m0.truth["n_pad_contacts"] == 0
+        ball0 = np.array([m0.truth[f"ball_{a}"] for a in "xyz"])
+        assert np.linalg.norm(ball0 - c) < 0.5e-3  # held where it was grasped
+        rows = []
+        for _ in range(60):  # 3 s
+            m = p.read()
+            rows.append(m)
+            u = np.clip(4.0 * (grasp_ta - m.theta_a), -hand.motor_speed_max, hand.motor_speed_max)
+            p.command(u)
+        rows.append(p.read())
+        rig = p.metrics()["grasp"]["rig"]
+        t_rel = rig["released_at"]
+        assert t_rel is not None and 0.1 < t_rel < 2.0
+        ball = np.array([[m.truth[f"ball_{a}"] for a in "xyz"] for m in rows])
+        t = np.array([m.t for m in rows])
+        held = np.array([m.truth["rig"] for m in rows])
+        # before the release: the pads had not all pressed yet, and the ball did not move
+        before = t < t_rel - 1e-9
+        assert held[before].all() and not held[t > t_rel + 1e-9].any()
+        assert np.max(np.linalg.norm(ball[before] - ball0, axis=1)) < 0.3e-3
+        assert rig["ball_moved_max_mm"] < 0.3
+        assert min(rig["fn_at_release"]) >= 1.0  # every pad pressing: the grip established
+        for m in rows:
+            if m.t < t_rel - 1e-9:  # some pad short of release_force at every earlier sample
+                assert min(m.truth[f"fn_{k}"] for k in (1, 2, 3)) < 1.0 or m.truth["n_pad_contacts"] < 3
+        # after it: the hand alone holds the ball (it neither falls nor slides off)
+        after = t >= t_rel + 1.0
+        assert after.sum() >= 10
+        assert np.max(np.abs(ball[after, 2] - ball0[2])) < 1e-3
+        assert all(m.truth["n_pad_contacts"] >= 3 for m, a in zip(rows, after, strict=True) if a)
+        g = p.metrics()["grasp"]
+        assert g["held"] is True and g["lost_at"] is None
+        assert g["normal_force"]["finger_1"]["min"] > 0.5  # scored from the release, not the rig's phase
+    finally:
+        p.close()
+
+
+def test_a_rig_the_hand_never_closes_on_is_not_a_held_ball():
+    """u = 0: the rig keeps the ball (it does not fall: oracle its height), but the hand never
+    held it — metrics say held False, released_at None, and the run's held check fails."""
+    _, c, p = _rig_plant()
+    try:
+        for _ in range(10):
+            p.command(np.zeros(4))
+        m = p.read()
+        assert m.truth["rig"] == 1 and abs(m.truth["ball_z"] - c[2]) < 0.5e-3
+        g = p.metrics()["grasp"]
+        assert g["rig"]["released_at"] is None and g["held"] is False
+        assert held_check({"grasp": g})["pass"] is False
+    finally:
+        p.close()
+
+
+def test_rig_options_are_checked():
+    from multifinger.plants.mujoco.options import split_options
+
+    with pytest.raises(ValueError, match="start"):
+        split_options({"start": "closed"})
+    with pytest.raises(ValueError, match="release_force"):
+        split_options({"release_force": 0.0})
+
+
+def test_object_tracking_on_mujoco_regrasps_from_the_rig_and_converges(tmp_path):
+    """The experiment's own start (object.start = "open"): ξ_rd is physics' ad-hoc grasp, the
+    controller closes the open hand on the held ball and, once released, the true ball
+    (logged truth) tracks the reference and the relative positions converge.  The object
+    reference is blended in over 3 s so that it waits at the ball while the hand closes."""
+    from multifinger.experiments.factory import build_experiment, make_plant, starts_open
+    from multifinger.experiments.run import run_experiment
+
+    cfg = load_config("object-tracking")
+    built = build_experiment(cfg)
+    p = make_plant(built, "mujoco")
+    try:
+        assert p.rig is not None and starts_open(built, "mujoco")
+        ta = np.array(p.acquisition["theta_a_squeezed"])
+        np.testing.assert_allclose(built.start_references["relative"].value(0.0),
+                                   built.hand.configuration(ta).p_r[[1, 3, 4]], atol=1e-12)
+    finally:
+        p.close()
+    res = run_experiment("object-tracking", tmp_path,
+                         overrides=["duration=3", "tasks.object.reference.blend=3.0"],
+                         plant="mujoco", plots=False, report=False)
+    g = res.metrics["grasp"]
+    t_rel = g["rig"]["released_at"]
+    assert g["held"] is True and t_rel is not None and t_rel < 1.5
+    rows = res.log.rows
+    t = np.array([r["t"] for r in rows])
+    y = np.array([r["truth_ball_y"] for r in rows])
+    yd = np.array([r["object_xid_0"] for r in rows])
+    assert np.all(np.abs(y[t < t_rel] - y[0]) < 0.5e-3)  # the rig held it
+    late = t >= t_rel + 1.0
+    assert np.max(np.abs(y[late] - yd[late])) < 3e-3  # the true ball tracks (< 3 mm)
+    rel = np.array([[r[f"relative_err_{i}"] for i in range(3)] for r in rows])
+    assert np.max(np.abs(rel[late])) < 1e-3 < np.max(np.abs(rel[0]))  # converged from open
+
+
+def test_from_the_rig_a_low_friction_ball_is_regrasped_then_dropped(tmp_path, capsys):
+    """μ = 0.05 from 4.2.3's rig (reference blended in, so the hand closes on the ball): the
+    rig lets go once the pads press, then the ball slides out — FAIL "ball lost at t = …",
+    exit 1.  Oracle: the logged ball height, still at the rig before the release and far
+    below it at the end."""
+    rc = main(["run", "object-tracking", "--plant", "mujoco", "--set", "object.friction=0.05",
+               "--set", "duration=2", "--set", "tasks.object.reference.blend=3.0",
+               "--out", str(tmp_path), "--quiet", "--no-plots"])
+    out = capsys.readouterr().out
+    g = json.loads((tmp_path / "metrics.json").read_text())["grasp"]
+    rows = [ln.split(",") for ln in (tmp_path / "log.csv").read_text().splitlines()]
+    col = {k: i for i, k in enumerate(rows[0])}
+    z = np.array([float(r[col["truth_ball_z"]]) for r in rows[1:]])
+    rig = np.array([int(float(r[col["truth_rig"]])) for r in rows[1:]])
+    t_rel = g["rig"]["released_at"]
+    assert t_rel is not None and rig[0] == 1 and rig[-1] == 0
+    assert np.all(np.abs(z[rig == 1] - z[0]) < 0.5e-3) and z[-1] < z[0] - 0.03
+    assert g["held"] is False and g["lost_at"] >= t_rel and rc == 1
+    line = next(ln for ln in out.splitlines() if "grasp.held" in ln)
+    assert line.split()[0] == "FAIL" and f"ball lost at t = {g['lost_at']:.3g} s" in line
+
+
+def test_a_rig_never_released_says_so():
+    g = {"held": False, "lost_at": None, "duration": 3.0, "rig": {"released_at": None}}
+    row = held_check({"grasp": g})
+    assert row["pass"] is False and "never regrasped" in row["ours"]
+    g["rig"]["released_at"] = 0.4
+    g["lost_at"] = 0.42
+    assert held_check({"grasp": g})["ours"] == "ball lost at t = 0.42 s"

@@ -157,12 +157,13 @@ def test_object_tracking_starts_open_and_regrasps_the_held_ball(tmp_path):
     assert np.all(np.abs(np.array(m["regrasp"]["contact_gaps_mm"])) <= 0.5)
 
 
-def test_other_plants_start_on_the_grasp():
+def test_which_plants_start_open_on_the_rig():
     from multifinger.experiments.factory import starts_open
 
     built = build_experiment(load_config("object-tracking"))
     assert starts_open(built, "kinematic")
-    assert not starts_open(built, "mujoco") and not starts_open(built, "emulator")
+    assert starts_open(built, "mujoco") and starts_open(built, "emulator")  # their rigs: factory.RIG_PLANTS
+    assert not starts_open(built, "robotiq")
     assert not starts_open(build_experiment(load_config("hvs-planar")), "kinematic")
 
 

@@ -87,7 +87,10 @@ def tracking_run(*, mu: float = 1.0, mass: float = 0.05, lambda_r: float = 10.0,
     with contextlib.ExitStack() as stack:
         folder = out if out is not None else stack.enter_context(
             tempfile.TemporaryDirectory(prefix="multifinger-study-"))
-        res = run_experiment(cfg, out=folder, plant="mujoco", plant_options=plant_options,
+        # the study measures how the acquired grasp holds under motion: it starts on that
+        # grasp, not from 4.2.3's rig (plant_options may still ask for start = "open")
+        res = run_experiment(cfg, out=folder, plant="mujoco",
+                             plant_options={"start": "grasped", **(plant_options or {})},
                              plots=False, progress=False)
     return res.metrics
 

@@ -359,6 +359,8 @@ def held_check(metrics: dict) -> dict | None:
     dur = g.get("duration")
     if held:
         ours = "held" if dur is None else f"held for {float(dur):.3g} s"
+    elif isinstance(g.get("rig"), dict) and g["rig"].get("released_at") is None:
+        ours = "never regrasped (the rig held the ball all run)"  # 4.2.3's start, docs/physics.md §4
     else:
         ours = "ball lost" + ("" if lost is None else f" at t = {float(lost):.3g} s")
     return {"metric": "grasp.held", "thesis": "the ball stays grasped", "ours": ours,

@@ -216,12 +216,13 @@ def open_on_rig(plant: MujocoPlant, acq: dict[str, Any]) -> None:
     finger's private motors at their lower limit, the scissor kept), and the object is held
     fixed on the same position" (the weld stays on) for ``settle`` s; then t = 0.  The plant
     releases the weld once every pad presses the ball with ``release_force``
-    (:meth:`MujocoPlant.begin_rig`)."""
+    (:meth:`MujocoPlant.rig_weld`, :meth:`MujocoPlant.begin_rig`)."""
     hand = plant.hand
     th = plant.theta_a.copy()
     for mot in plant.private:
         th[mot] = hand.motor_lower[mot]
     plant.theta_a = th
+    plant.rig_weld()
     plant.set_joints(th)  # at rest, fully open: no finger is near the welded ball
     plant.advance(np.zeros(hand.n_m), max(1, int(round(plant.opt.settle / plant.dt))))
     acq["theta_a_open"] = th.tolist()

@@ -311,13 +311,17 @@ class MujocoPlant:
         """Switch the weld that holds the ball in place during acquisition."""
         self.data.eq_active[self._weld] = 1 if on else 0
 
-    def begin_rig(self) -> None:
-        """The rig holds the ball (the weld on) from t = 0 until every pad presses it with
-        ``release_force``; :meth:`_observe` then releases it (thesis 4.2.3's start)."""
-        # the rig is rigid: the weld as stiff as MuJoCo allows (time constant 2 timesteps) and
-        # hard at any violation, so pads pressing the held ball barely move it
+    def rig_weld(self) -> None:
+        """Make the weld the rig of 4.2.3 and switch it on: rigid, as stiff as MuJoCo allows
+        (time constant 2 timesteps) and hard at any violation, so the ball sits at its centre
+        (not sagging as under the acquisition's soft weld) and pads pressing it barely move it."""
         self.model.eq_solref[self._weld] = (2 * self.dt, 1.0)
         self.model.eq_solimp[self._weld, :3] = (0.99, 0.999, 1e-4)
+        self.hold_ball(True)
+
+    def begin_rig(self) -> None:
+        """The rig holds the ball (:meth:`rig_weld`) from t = 0 until every pad presses it
+        with ``release_force``; :meth:`_observe` then releases it (thesis 4.2.3's start)."""
         self.hold_ball(True)
         self.rig = {"holding": True, "released_at": None, "release_force_N": self.opt.release_force,
                     "ball_start": self.ball_position().tolist(), "ball_moved_max_mm": 0.0,
