@@ -324,7 +324,7 @@ def test_study_run_is_multifinger_run_with_overrides(tmp_path):
     from multifinger.physics_study import LAMBDA_R_ZERO, tracking_run
 
     m = tracking_run(mu=0.4, mass=0.2, lambda_r=0.0, omega=2 * np.pi, T=1.5, out=tmp_path / "study")
-    sets = ["duration=1.5", "object.friction=0.4", "object.mass=0.2",
+    sets = ["plant.physics.start=grasped", "duration=1.5", "object.friction=0.4", "object.mass=0.2",
             f"tasks.relative.gain={LAMBDA_R_ZERO!r}", f"tasks.object.reference.omega={2 * np.pi!r}"]
     assert main(["run", "object-tracking", "--plant", "mujoco", "--out", str(tmp_path / "cli"),
                  "--quiet", "--no-plots", *[x for s in sets for x in ("--set", s)]]) in (0, 1)

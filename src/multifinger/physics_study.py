@@ -83,14 +83,14 @@ def tracking_run(*, mu: float = 1.0, mass: float = 0.05, lambda_r: float = 10.0,
 
     cfg = load_config(config) if isinstance(config, str) else config
     ov = study_overrides(cfg, mu=mu, mass=mass, lambda_r=lambda_r, omega=omega, T=T)
+    # the study measures how the acquired grasp holds under motion: it starts on that grasp,
+    # not from 4.2.3's rig (``--set plant.physics.start=grasped``; overrides may say "open")
+    ov = {"plant.physics.start": "grasped", **ov}
     cfg = apply_overrides(apply_overrides(cfg, ov), overrides)
     with contextlib.ExitStack() as stack:
         folder = out if out is not None else stack.enter_context(
             tempfile.TemporaryDirectory(prefix="multifinger-study-"))
-        # the study measures how the acquired grasp holds under motion: it starts on that
-        # grasp, not from 4.2.3's rig (plant_options may still ask for start = "open")
-        res = run_experiment(cfg, out=folder, plant="mujoco",
-                             plant_options={"start": "grasped", **(plant_options or {})},
+        res = run_experiment(cfg, out=folder, plant="mujoco", plant_options=plant_options,
                              plots=False, progress=False)
     return res.metrics
 
