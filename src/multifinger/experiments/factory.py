@@ -417,6 +417,7 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
         options = {**force_setup.plant_options(pc), **options}  # the CLI's options win
         if built.theta_open is not None:  # 4.2.3: the weld holds the ball until the regrasp
             options.setdefault("start", "open")
+            options.setdefault("open_at", built.theta_open.tolist())
         plant = mj.open_plant(built.hand, h=built.h, theta_a0=built.theta_a0, ball=built.ball,
                               sensor=None if rendered else sensor,
                               camera=built.camera if rendered else None,

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..control.log import CsvLog
 from ..control.loop import run
-from ..experiments.factory import Built, build_experiment, make_plant
+from ..experiments.factory import Built, build_experiment, make_plant, starts_open
 from ..experiments.force_setup import plant_options as plant_options_of
 from ..experiments.metrics import compute_metrics, evaluate_checks, held_check, on_truth
 from ..export import MJCF_DEFAULTS
@@ -166,6 +166,7 @@ def run_mujoco_trial(config: dict, built: Built, trial: Trial,
                                 quantize=trial.quantize and built.hand.name == "robotiq3f",
                                 seed=trial.noise_seed)
             run(plant, built.tasks, duration=built.duration, h=trial.h, log=log, damping=damping,
+                references=world.start_references if starts_open(world, "mujoco") else None,
                 zoh=sc.get("zoh", False), progress=False, method=sc.get("method", "pinv"),
                 rank_loss=sc.get("rank_loss", "cross"))
             completed = True

@@ -212,15 +212,19 @@ def acquire(plant: MujocoPlant) -> None:
 
 
 def open_on_rig(plant: MujocoPlant, acq: dict[str, Any]) -> None:
-    """Thesis 4.2.3's start after the ad-hoc grasp: "the fingers are set to full opening (each
-    finger's private motors at their lower limit, the scissor kept), and the object is held
-    fixed on the same position" (the weld stays on) for ``settle`` s; then t = 0.  The plant
+    """Thesis 4.2.3's start after the ad-hoc grasp: "the fingers are set to full opening" (θ_a
+    = ``open_at``; default each finger's private motors at their lower limit, the scissor
+    kept) "and the object is held fixed on the same position" (the weld stays on) for
+    ``settle`` s; then t = 0.  The plant
     releases the weld once every pad presses the ball with ``release_force``
     (:meth:`MujocoPlant.rig_weld`, :meth:`MujocoPlant.begin_rig`)."""
     hand = plant.hand
-    th = plant.theta_a.copy()
-    for mot in plant.private:
-        th[mot] = hand.motor_lower[mot]
+    if plant.opt.open_at is not None:
+        th = hand.check_theta_a(np.asarray(plant.opt.open_at, dtype=float)).copy()
+    else:
+        th = plant.theta_a.copy()
+        for mot in plant.private:
+            th[mot] = hand.motor_lower[mot]
     plant.theta_a = th
     plant.rig_weld()
     plant.set_joints(th)  # at rest, fully open: no finger is near the welded ball

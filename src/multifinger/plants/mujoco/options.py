@@ -46,6 +46,9 @@ class PhysicsOptions:
     start: str = "grasped"
     #: N: start "open": the rig lets the ball go once every pad presses it with at least this
     release_force: float = 1.0
+    #: rad, start "open": θ_a at full opening (the runner passes the config's ``object.open``);
+    #: None = every finger's private motors at their lower limit, the scissor kept
+    open_at: list[float] | tuple[float, ...] | None = None
 
 
 def split_options(options: PhysicsOptions | dict[str, Any] | None
