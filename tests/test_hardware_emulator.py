@@ -756,7 +756,7 @@ def test_object_tracking_on_the_emulator_starts_open_on_the_rig_and_regrasps(tmp
     assert reg["at"] is not None and reg["at"] < 2.0
     rows = res.log.rows
     th = np.array([[row[f"theta_a_{i}"] for i in range(4)] for row in rows])
-    np.testing.assert_allclose(th[0, :3], built.hand.motor_lower[:3], atol=0.01)  # full opening
+    np.testing.assert_allclose(th[0], built.theta_open, atol=0.004)  # full opening, to a byte
     tips = np.array([built.hand.configuration(t, policy="clip").fingertip_positions for t in th])
     ball = np.array([[row[f"truth_ball_{a}"] for a in "xyz"] for row in rows])
     rig = np.array([row["truth_rig"] for row in rows])

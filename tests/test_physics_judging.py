@@ -341,6 +341,7 @@ def test_object_tracking_on_mujoco_regrasps_from_the_rig_and_converges(tmp_path)
     p = make_plant(built, "mujoco")
     try:
         assert p.rig is not None and starts_open(built, "mujoco")
+        np.testing.assert_allclose(p.read().theta_a, built.theta_open)  # object.open
         ta = np.array(p.acquisition["theta_a_squeezed"])
         np.testing.assert_allclose(built.start_references["relative"].value(0.0),
                                    built.hand.configuration(ta).p_r[[1, 3, 4]], atol=1e-12)
