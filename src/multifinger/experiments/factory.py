@@ -376,7 +376,7 @@ def make_plant(built: Built, kind: str = "kinematic", camera: str = "ideal", opt
         from ..plants import robotiq
 
         options = {**force_setup.hardware_options(built.config, built.hand, built.grasp,
-                                                  built.ball, kind), **options}
+                                                  built.ball, kind, built.tasks), **options}
         for key in ("actuator", "resync_tol"):  # the gripper model and the driver's mapping
             if key in pc and (key == "resync_tol" or kind == "emulator"):
                 options.setdefault(key, pc[key])

@@ -14,14 +14,17 @@ model), ``reference`` (the grip force g(t), N, one component; default: the grip 
 ``[plant]`` (MuJoCo plant): ``force`` (force bytes rFRA..C: one or three),
 ``grasp_force`` (bytes of the grasp acquisition), ``physics`` (a table of MuJoCo plant
 options, e.g. ``{kp = 300, kv = 2}``).  On the emulator and the gripper an experiment with
-an internal-force task sends ``force`` (one byte) as rFRA..C, and the emulator stops the
-fingers on the grasped object (:func:`grasped_contact`); ``grasp_force`` and ``physics``
-are MuJoCo's only.
+an internal-force task runs in the plant's grip-force mode: each command writes rFRA..C =
+``force_byte`` of the normal force the task's reference asks of each finger and closes the
+fingers' position requests a few bytes past the contact, so each finger stalls at its limit
+(:func:`hardware_options`, docs/force.md §1); ``force`` (one byte) is the driver's default,
+and the emulator stops the fingers on the grasped object (:func:`grasped_contact`);
+``grasp_force`` and ``physics`` are MuJoCo's only.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -135,12 +138,32 @@ def grasped_contact(hand: Any, grasp: Grasp, shape: ObjectShape) -> Callable[[np
     return touching
 
 
+def grip_reference(task: InternalForceTask) -> Callable[[float], np.ndarray] | None:
+    """t → the normal force (N, fingers A, B, C) the internal-force task's reference asks of
+    each finger, D_n E ξ_fd(t) (:meth:`InternalForceTask.truth_rows`); None without a
+    reference (the task then holds the grip at t = 0, which the force bytes cannot know)."""
+    ref = task.reference
+    if ref is None:
+        return None
+    zero = np.zeros((1, task.dim))
+
+    def grip(t: float) -> np.ndarray:
+        want, _ = task.truth_rows(ref.value(t)[None, :], zero)
+        return np.asarray(want[0], dtype=float)
+
+    return grip
+
+
 def hardware_options(config: dict[str, Any], hand: Any, grasp: Grasp | None,
-                     ball: dict[str, Any] | None, kind: str) -> dict[str, Any]:
+                     ball: dict[str, Any] | None, kind: str,
+                     tasks: Sequence[Any] = ()) -> dict[str, Any]:
     """Options of the emulator or gripper plant for an experiment with an internal-force
-    task: ``force`` (the [plant] force byte, rFRA..C) and, on the emulator, ``object``
-    (:func:`grasped_contact`), so that the fingers stall on the object and report gCU*
-    and gDT* = 2 (docs/force.md §1).  Empty for every other experiment."""
+    task: ``force`` (the [plant] force byte, the driver's default), on the emulator ``object``
+    (:func:`grasped_contact`), so that the fingers stall on the object and report gCU* and
+    gDT* = 2, and, given the built ``tasks``, the grip-force mode (docs/force.md §1):
+    ``grip`` (:func:`grip_reference`, the plant writes rFRA..C = force_byte(grip(t))) and
+    ``press`` (``[plant] press``, position bytes past the contact; default the plant's).
+    Empty for every other experiment."""
     if not any(t.get("type") == "internal-force" for t in config.get("tasks", [])):
         return {}
     out: dict[str, Any] = {}
@@ -154,4 +177,10 @@ def hardware_options(config: dict[str, Any], hand: Any, grasp: Grasp | None,
     if kind == "emulator" and grasp is not None and ball is not None:
         shape = ball.get("shape") or ObjectShape("sphere", radius=float(ball["radius"]))
         out["object"] = grasped_contact(hand, grasp, shape)
+    for task in tasks:
+        if isinstance(task, InternalForceTask):
+            grip = grip_reference(task)
+            if grip is not None:
+                out["grip"] = grip
+            break
     return out

@@ -3,7 +3,11 @@
 ``read()`` keeps the loop period (sleep until the next tick; overruns counted), reads the
 status and returns θ_a from the position bytes, with the grip estimate of gCU*, rFR* and
 gDT* as ``Measurement.forces`` (:func:`~multifinger.hardware.force_model.sensed_forces`);
-``command(u)`` turns motor velocities into position/speed requests (:meth:`Robotiq3F.velocity_command`).  With ``fc23=True`` the command
+``command(u)`` turns motor velocities into position/speed requests (:meth:`Robotiq3F.velocity_command`).
+In the grip-force mode (``grip=``, docs/force.md §1) each command also sets the force bytes
+rFRA..C to the force model's inverse of the grip reference at the loop's time and asks the
+three fingers ``press`` position bytes further closed than the velocity command, so that a
+finger on the object stalls at that limit (the manual's stop rule).  With ``fc23=True`` the command
 is held and sent at the next tick in the same FC23 transaction that reads the status (one
 transaction per cycle, one period of actuation delay).  On a gripper fault, a loss of
 activation or a communication failure the fingers are stopped and :class:`PlantError` is
@@ -28,9 +32,9 @@ from numpy.typing import ArrayLike
 from ..errors import ModbusError, WatchdogError
 from ..hardware import registers as R
 from ..hardware.address import parse_hostport
-from ..hardware.bytemap import THETA_MAX, THETA_MIN, check_vec4
+from ..hardware.bytemap import THETA_MAX, THETA_MIN, check_vec4, theta_to_bytes
 from ..hardware.driver import GripperFault, Robotiq3F
-from ..hardware.force_model import sensed_forces
+from ..hardware.force_model import DT_CONTACT_CLOSING, force_byte, sensed_forces
 from ..hardware.registers import Command
 from .base import Measurement, PlantError
 
@@ -39,6 +43,10 @@ if TYPE_CHECKING:  # the emulator is imported only where one is started (_start_
     from ..model.hand import HandModel
 
 log = logging.getLogger("multifinger.hardware")
+
+#: position bytes the grip-force mode closes the fingers' requests beyond the velocity
+#: command's, so a finger on the object stalls at its force limit (docs/force.md §1)
+PRESS = 4
 
 
 class Watchdog:
@@ -109,14 +117,19 @@ class RobotiqPlant:
     ``hand``: the hand model the control loop evaluates (``plant.hand``; the runner passes
     the experiment's).  ``emulator``: an emulator this plant owns and closes with itself
     (``open_plant("emulator", ...)`` passes the one it started).  ``watchdog``: the
-    :class:`Watchdog` (default ``Watchdog()``; ``None`` switches it off).
+    :class:`Watchdog` (default ``Watchdog()``; ``None`` switches it off).  ``grip``: the
+    grip-force mode (docs/force.md §1): a function of the loop's time t (s from the first
+    reading) giving the normal force (N) asked of fingers A, B, C; every command then writes
+    rFRA..C = ``force_byte(grip(t))`` and closes the fingers' requests ``press`` position bytes
+    beyond the velocity command's (individual finger control, rICF = 1, takes three bytes).
     """
 
     def __init__(self, driver: Robotiq3F, h: float, *, hand: HandModel | None = None,
                  emulator: Emulator | None = None, recover: bool = False,
                  max_recoveries: int = 3, overrun_tol: float = 0.2,
                  on_close: Callable[[], None] | None = None,
-                 watchdog: Watchdog | None | str = "default"):
+                 watchdog: Watchdog | None | str = "default",
+                 grip: Callable[[float], ArrayLike] | None = None, press: int = 0):
         h = float(h)
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"sampling period h must be a positive number of seconds, got {h!r}")
@@ -147,6 +160,11 @@ class RobotiqPlant:
         else:
             raise ValueError(f"watchdog must be a Watchdog or None, got {watchdog!r}")
         self._errors_seen = self._link_errors()
+        if isinstance(press, bool) or not isinstance(press, (int, np.integer)) or not 0 <= press <= 255:
+            raise ValueError(f"press must be a number of position bytes in 0..255, got {press!r}")
+        self.grip = grip
+        self.press = int(press)
+        self._t_first: float | None = None  # the first reading's t: the loop's time origin
 
     # -- helpers
     def _now(self) -> float:
@@ -256,6 +274,8 @@ class RobotiqPlant:
         if self._t_prev is not None:
             self._last_cycle = t - self._t_prev
         self._t_prev = t
+        if self._t_first is None:
+            self._t_first = t
         self.cycles += 1
         d = self.driver.stats
         truth = {
@@ -274,6 +294,8 @@ class RobotiqPlant:
             "retries": d.retries,
             "stale_discarded": d.stale_discarded,
         }
+        if self.grip is not None:  # the force bytes the grip-force mode holds (logged)
+            truth.update({f"rFR_{k}": int(b) for k, b in zip("ABC", self.driver.force_bytes[:3], strict=True)})
         # the grip estimate from gCUA..C, rFRA..C and gDTA..C (docs/force.md §1)
         forces = sensed_forces(st.current[:3], self.driver.force_bytes[:3], st.object_status[:3])
         return Measurement(t=t, theta_a=st.theta_a, truth=truth, forces=forces)
@@ -283,6 +305,8 @@ class RobotiqPlant:
         if self._closed:
             raise PlantError("Robotiq plant is closed")
         cmd = self.driver.velocity_command(u, self.h)  # ValueError on bad u
+        if self.grip is not None:
+            cmd = self.grip_command(cmd)
         if self.driver.fc23:
             self._pending = cmd
             self.driver.cmd = cmd
@@ -292,6 +316,46 @@ class RobotiqPlant:
         except ModbusError as exc:
             self._fail(f"communication {exc.kind}", str(exc))
         self._watch()
+
+    def grip_bytes(self, t: float) -> np.ndarray:
+        """rFRA..C (3,) of the grip reference at loop time ``t``: the smallest bytes whose force
+        limit reaches each finger's reference normal force (force model's inverse, §1)."""
+        assert self.grip is not None
+        F = np.asarray(self.grip(float(t)), dtype=float).reshape(-1)
+        if F.shape != (3,):
+            raise ValueError(f"grip reference must give 3 forces (N, fingers A, B, C), got {F}")
+        return force_byte(F)
+
+    def grip_command(self, cmd: Command) -> Command:
+        """``cmd`` with the grip-force mode's force bytes (:meth:`grip_bytes` at the time of the
+        last reading) and the fingers' position requests ``press`` bytes further closed."""
+        t = 0.0 if self._t_prev is None or self._t_first is None else self._t_prev - self._t_first
+        frc = self.grip_bytes(t)
+        pos = list(cmd.position)
+        for k in range(3):
+            pos[k] = min(255, int(pos[k]) + self.press)
+        force = (int(frc[0]), int(frc[1]), int(frc[2]), int(cmd.force[3]))
+        return cmd.with_(position=R.quad(pos), force=R.quad(force))
+
+    def squeeze(self, theta_a: ArrayLike, timeout: float = 5.0) -> R.Status:
+        """Grip-force mode's grasp: from θ_a (on the object) close the fingers ``press`` bytes
+        further at the grip reference's t = 0 bytes and wait (at most ``timeout`` s) until
+        all three report gDT = 2, stopped by a contact while closing."""
+        frc = self.grip_bytes(0.0)
+        pos = theta_to_bytes(theta_a)
+        pos[:3] = np.minimum(255, pos[:3] + self.press)
+        force = [int(frc[0]), int(frc[1]), int(frc[2]), int(self.driver.cmd.force[3])]
+        self.driver.goto_bytes(pos.tolist(), [0] * 4, force=force)
+        t_end = time.monotonic() + timeout
+        while True:
+            st = self.driver.read_status()
+            if all(d == DT_CONTACT_CLOSING for d in st.object_status[:3]):
+                return st
+            if time.monotonic() > t_end:
+                self._event("squeeze", f"not every finger stalled within {timeout:g} s "
+                            f"(gDT {tuple(st.object_status[:3])})")
+                return st
+            time.sleep(0.01)
 
     def metrics(self) -> dict[str, Any]:
         """Loop and link figures for the run summary."""
@@ -353,7 +417,9 @@ def open_plant(kind: str, *, h: float, theta_a0: ArrayLike | None = None,
     for the move to theta_a0), ``force`` (force byte, default 0), ``resync_tol`` (rad, the
     driver's velocity-integrator re-sync tolerance; 0 = each request θ_measured + u·h),
     ``watchdog_failures``, ``watchdog_overruns``, ``watchdog_window`` (the :class:`Watchdog`;
-    defaults 5, 300, 20; 0 switches a check off) or ``watchdog=None`` (no watchdog).
+    defaults 5, 300, 20; 0 switches a check off) or ``watchdog=None`` (no watchdog),
+    ``grip`` and ``press`` (the grip-force mode, :class:`RobotiqPlant`; ``press`` default 4
+    bytes with ``grip``; after the move to ``theta_a0`` the fingers squeeze, :meth:`RobotiqPlant.squeeze`).
     ``hand``: the hand model
     the plant exposes as ``plant.hand``.
     """
@@ -377,6 +443,10 @@ def open_plant(kind: str, *, h: float, theta_a0: ArrayLike | None = None,
                              f"registers), got {read_fc!r}")
         drv_kw["read_fc"] = int(read_fc)
     watchdog = _watchdog(opts)
+    grip = opts.pop("grip", None)
+    if grip is not None and not callable(grip):
+        raise ValueError(f"grip must be a function of t giving 3 forces (N), got {grip!r}")
+    press = opts.pop("press", PRESS if grip is not None else 0)
     th0 = None
     if theta_a0 is not None:
         th0 = check_vec4(theta_a0, "theta_a0")
@@ -391,7 +461,14 @@ def open_plant(kind: str, *, h: float, theta_a0: ArrayLike | None = None,
         drv = _connect_gripper(opts, timeout, drv_kw)
     else:
         raise ValueError(f"plant kind must be 'emulator' or 'robotiq', got {kind!r}")
-    plant = RobotiqPlant(drv, h, hand=hand, emulator=emu, recover=recover, watchdog=watchdog)
+    try:
+        plant = RobotiqPlant(drv, h, hand=hand, emulator=emu, recover=recover, watchdog=watchdog,
+                             grip=grip, press=press)
+    except ValueError:
+        drv.close()
+        if emu is not None:
+            emu.close()
+        raise
     try:
         drv.activate()
         drv.set_individual(True, True)
@@ -399,6 +476,8 @@ def open_plant(kind: str, *, h: float, theta_a0: ArrayLike | None = None,
             drv.probe_fc23()
         if th0 is not None:
             drv.move_to(th0, speed=move_speed)
+            if grip is not None:
+                plant.squeeze(th0)
         drv.read_status()
         if emu is not None:
             for fkind, fkw in faults:
