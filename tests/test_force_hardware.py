@@ -147,3 +147,71 @@ def test_hardware_options_only_for_force_experiments_and_one_byte():
     with pytest.raises(ConfigError, match="one force byte"):
         hardware_options({"tasks": [force_task], "plant": {"force": [90, 100, 90]}},
                          None, None, None, "robotiq")
+
+
+# --------------------------------------------------------------------------- grip-force mode
+def manual_byte(newtons: float) -> int:
+    """The smallest force byte whose manual limit reaches ``newtons`` (15..60 N)."""
+    return int(np.ceil((newtons - 15.0) * 255.0 / 45.0 - 1e-9))
+
+
+RESOLUTION = 45.0 / 255.0  # N per force byte (the manual's ≈ 0.175)
+
+
+@pytest.mark.parametrize("transport", ["tcp", "rtu"])
+def test_grip_mode_writes_the_inverse_bytes_and_the_stalled_grips_follow(transport):
+    # the thesis ball grasp, each finger's grip reference set by its own force byte
+    # (individual control, rICF = 1), with a step at t = 0.3 s; the fingers hold still
+    # (u = 0), so the grip comes from the force bytes and the press past contact alone
+    hand = robotiq3f()
+    theta0, grasp = close_on_ball(hand, CENTER, RADIUS, SCISSOR)
+    contact = grasped_contact(hand, grasp, ObjectShape("sphere", radius=RADIUS))
+    refs = {"before": np.array([28.35, 15.83, 41.2]), "after": np.array([22.0, 33.3, 17.05])}
+
+    def grip(t: float) -> np.ndarray:
+        return refs["before"] if t < 0.3 else refs["after"]
+
+    with open_plant("emulator", h=0.05, theta_a0=theta0, watchdog=None, object=contact,
+                    grip=grip, transport=transport, **FAST) as plant:
+        seen = {"before": 0, "after": 0}
+        t0 = None
+        t_end = time.monotonic() + 8.0
+        while time.monotonic() < t_end and min(seen.values()) < 3:
+            m = plant.read()
+            t0 = m.t if t0 is None else t0
+            held = tuple(plant.emulator.model.cmd.force[:3])  # the bytes the gripper holds
+            if all(s == 2 for s in m.forces.status):  # every finger stalled on the ball
+                key = next((k for k, F in refs.items()
+                            if held == tuple(manual_byte(x) for x in F)), None)
+                assert key is not None, held
+                # the gripper's own estimate: the limit, at most one byte above the reference
+                dF = m.forces.normal - refs[key]
+                assert np.all(dF >= -1e-9) and np.all(dF < RESOLUTION), (key, m.forces.normal)
+                seen[key] += 1
+            plant.command(np.zeros(4))
+            # what arrived over Modbus: the manual's inverse of this reading's reference
+            written = tuple(plant.emulator.model.cmd.force[:3])
+            assert written == tuple(manual_byte(x) for x in grip(m.t - t0))
+        assert min(seen.values()) >= 3, seen
+
+
+def test_force_experiment_on_the_emulator_runs_in_the_grip_mode(tmp_path):
+    # the factory's choice: an internal-force task on the emulator → the grip-force mode;
+    # the logged force bytes are the manual's inverse of per-finger normal forces whose mean
+    # is the config's grip reference (20 N), B and C alike on the symmetric ball grasp
+    from multifinger.experiments.runner import run_experiment
+
+    res = run_experiment("object-tracking-force", tmp_path, overrides=["duration=0.5"],
+                         plant="emulator", plots=False, progress=False)
+    assert res.completed
+    with open(tmp_path / "log.csv") as fh:
+        log = list(csv.DictReader(fh))
+    held = {tuple(int(float(r[f"truth_rFR_{k}"])) for k in "ABC") for r in log}
+    assert len(held) == 1
+    (b,) = held
+    lim = np.array([manual_limit(x) for x in b])
+    assert b[1] == b[2]
+    # bytes one below would not reach the reference: the mean of the limits is 20 N
+    # to within one byte per finger
+    assert np.mean(lim) >= 20.0 - 1e-9 and np.mean(lim) < 20.0 + RESOLUTION
+    assert np.mean([manual_limit(x - 1) for x in b]) < 20.0
