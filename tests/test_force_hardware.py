@@ -215,3 +215,27 @@ def test_force_experiment_on_the_emulator_runs_in_the_grip_mode(tmp_path):
     # to within one byte per finger
     assert np.mean(lim) >= 20.0 - 1e-9 and np.mean(lim) < 20.0 + RESOLUTION
     assert np.mean([manual_limit(x - 1) for x in b]) < 20.0
+
+
+def test_force_experiment_holding_the_ball_keeps_the_grip_on_the_emulator(tmp_path):
+    # the object held still (reference amplitude 0): after the settle every finger stays
+    # stalled at its force byte's limit, and the task's state is those limits along the
+    # ball's normals, split into edge squeezes here (not the task's projector)
+    from multifinger.experiments.runner import run_experiment
+
+    res = run_experiment("object-tracking-force", tmp_path, plant="emulator", plots=False,
+                         progress=False, overrides=["duration=3.0", "tasks.object.reference.a=[0.0]",
+                                                    "tasks.force.settle=1.0"])
+    assert res.completed
+    with open(tmp_path / "log.csv") as fh:
+        log = [r for r in csv.DictReader(fh) if float(r["t"]) >= 1.0]
+    assert len(log) >= 10
+    _, grasp = close_on_ball(robotiq3f(), CENTER, RADIUS, SCISSOR)
+    r = grasp.r_ko @ grasp.R_po.T
+    n = -r / np.linalg.norm(r, axis=1)[:, None]
+    for row in log:
+        F = np.array([manual_limit(float(row[f"truth_rFR_{k}"])) for k in "ABC"])
+        xi = np.array([float(row[f"force_xi_{i}"]) for i in range(3)])
+        xid = np.array([float(row[f"force_xid_{i}"]) for i in range(3)])
+        assert np.allclose(xi, _edge_and_wrench_split(r, (F[:, None] * n).reshape(-1)), atol=1e-6)
+        assert np.all(np.abs(xi - xid) < 2.0)  # the issue's ±2 N

@@ -267,18 +267,25 @@ class Robotiq3F:
         time.sleep(0.01)
         return self._wait(done, timeout, "move")
 
-    def velocity_command(self, u: ArrayLike, h: float) -> Command:
+    def velocity_command(self, u: ArrayLike, h: float, resync: Sequence[bool] | None = None) -> Command:
         """The command that realises motor velocity ``u`` (rad/s, [A, B, C, S]) over one
         period ``h`` (s): the requests of :func:`.bytemap.velocity_request` from the last
         measured θ (position bytes of the last full status read) and the driver's θ_ref,
-        re-synchronised beyond ``resync_tol`` rad.  No I/O; advances θ_ref."""
+        re-synchronised beyond ``resync_tol`` rad, and for the motors ``resync`` marks
+        (e.g. fingers stalled on the object, docs/force.md §1) at once.  No I/O; advances θ_ref."""
         if self.last_status is not None:
             meas = self.last_status.theta_a
         elif self._theta_ref is not None:  # nothing measured yet: nothing to re-sync to
             meas = self._theta_ref
         else:
             meas = bytes_to_theta(self.cmd.position)
-        req = velocity_request(meas, self._theta_ref, u, h, resync_tol=self.resync_tol)
+        ref = self._theta_ref
+        if resync is not None and ref is not None:
+            mask = np.asarray(resync, dtype=bool).reshape(-1)
+            if mask.shape != (4,):
+                raise ValueError(f"resync must mark the 4 motors [A, B, C, S], got {resync!r}")
+            ref = np.where(mask, meas, ref)
+        req = velocity_request(meas, ref, u, h, resync_tol=self.resync_tol)
         self._theta_ref = req.theta_ref
         force = self.cmd.force if any(self.cmd.force) else (self.force,) * 4
         return self.cmd.with_(rACT=1, rGTO=1, rICF=1, rICS=1, position=req.position,

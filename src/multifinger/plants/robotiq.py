@@ -164,6 +164,7 @@ class RobotiqPlant:
             raise ValueError(f"press must be a number of position bytes in 0..255, got {press!r}")
         self.grip = grip
         self.press = int(press)
+        self.hold_stalled = True
         self._t_first: float | None = None  # the first reading's t: the loop's time origin
 
     # -- helpers
@@ -304,9 +305,13 @@ class RobotiqPlant:
         """Send the driver's velocity command for ``u`` (held for the next FC23 if enabled)."""
         if self._closed:
             raise PlantError("Robotiq plant is closed")
-        cmd = self.driver.velocity_command(u, self.h)  # ValueError on bad u
-        if self.grip is not None:
-            cmd = self.grip_command(cmd)
+        if self.grip is None:
+            cmd = self.driver.velocity_command(u, self.h)  # ValueError on bad u
+        else:  # a finger stalled on the object commands from where it stands (§1)
+            last = self.driver.last_status
+            stalled = ([d == DT_CONTACT_CLOSING for d in last.object_status[:3]] + [False]
+                       if last is not None and self.hold_stalled else None)
+            cmd = self.grip_command(self.driver.velocity_command(u, self.h, resync=stalled))
         if self.driver.fc23:
             self._pending = cmd
             self.driver.cmd = cmd
