@@ -121,7 +121,9 @@ class RobotiqPlant:
     grip-force mode (docs/force.md §1): a function of the loop's time t (s from the first
     reading) giving the normal force (N) asked of fingers A, B, C; every command then writes
     rFRA..C = ``force_byte(grip(t))`` and closes the fingers' requests ``press`` position bytes
-    beyond the velocity command's (individual finger control, rICF = 1, takes three bytes).
+    beyond the velocity command's (individual finger control, rICF = 1, takes three bytes);
+    with ``hold_stalled`` (default True) a finger reporting gDT = 2 commands from where it
+    stands (:meth:`Robotiq3F.velocity_command` ``resync``).
     """
 
     def __init__(self, driver: Robotiq3F, h: float, *, hand: HandModel | None = None,
