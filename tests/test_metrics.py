@@ -246,3 +246,21 @@ def test_reference_start_state_end_and_rows_in_config_units_by_hand():
         {"metric": "r.max_err_after_settle_rows.1", "op": "<=", "value": 0.00375, "scale": 1000}], m)
     assert band["pass"] and band["margin"] == pytest.approx(38.0 - 31.1)  # the nearer edge
     assert offset["pass"] and offset["margin"] == pytest.approx(0.75)
+
+
+def test_a_deviation_is_declared_only_on_its_plants():
+    """deviation_plants scopes a known failure: on another plant the row carries no deviation
+    (so a passing row there is not a stale declaration)."""
+    from multifinger.errors import ConfigError
+    from multifinger.experiments.config import validate_check
+    from multifinger.experiments.metrics import evaluate_checks
+
+    c = validate_check({"metric": "e", "op": "<=", "value": 1.0, "deviation": "why",
+                        "deviation_plants": ["mujoco"]}, "checks[0]")
+    on_mj = evaluate_checks([c], {"e": 2.0, "plant": "mujoco"})[0]
+    on_kin = evaluate_checks([c], {"e": 0.5, "plant": "kinematic"})[0]
+    assert on_mj["deviation"] == "why" and not on_mj["pass"]
+    assert "deviation" not in on_kin and on_kin["pass"]
+    with pytest.raises(ConfigError, match="deviation_plants"):
+        validate_check({"metric": "e", "op": "<=", "value": 1.0, "deviation_plants": ["moon"]},
+                       "checks[0]")

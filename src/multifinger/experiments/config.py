@@ -315,15 +315,22 @@ REFERENCE_KEYS: dict[str, Kind] = {
     "omega": number(), "phase": vector(scalar=True), "center": vector(scalar=True),
     "u": vector(scalar=True), "v": vector(scalar=True), "t": vector(),
     "values": any_of(vector(), matrix()), "blend": number(0.0, strict=True)}
+
+
+def plant_list(v) -> str | None:
+    """Kind check of a non-empty list of plant names."""
+    if isinstance(v, list) and v and all(x in PLANTS for x in v):
+        return None
+    return f"a non-empty list of plants ({', '.join(PLANTS)})"
+
+
 #: a bound (op, value), an equality (op "==", value), or a band around the thesis's "≈ X"
 #: (approx with rel or abs, or band = [lo, hi]); metrics.evaluate_checks
 CHECK_KEYS: dict[str, Kind] = {"metric": string, "thesis": string, "op": choice(*CHECK_OPS),
                                "value": any_of(number(), boolean), "unit": string, "scale": number(),
                                "approx": number(), "rel": number(0.0, strict=True),
                                "abs": number(0.0, strict=True), "band": vector(2), "why": string,
-                               "deviation": string,
-                               "plants": lambda v: None if isinstance(v, list) and v and all(x in PLANTS for x in v)
-                               else f"a non-empty list of plants ({', '.join(PLANTS)})"}
+                               "deviation": string, "plants": plant_list, "deviation_plants": plant_list}
 RUN_KEYS: dict[str, Kind] = {"plant": choice(*PLANTS), "camera": camera_choice}
 #: [recording] of a replayed run (experiments/recorded.py): the .mat file, its first hold (s)
 RECORDING_KEYS: dict[str, Kind] = {"file": string, "first_hold": number(0.0)}
@@ -468,7 +475,8 @@ def validate_task(d: dict, where: str) -> dict:
 
 def validate_check(d: dict, where: str) -> dict:
     """One [[checks]] item: metric, thesis, unit, scale, why (the band's reason), deviation (a
-    known, explained failure: it still fails), plants (the plants it scores; default all:
+    known, explained failure: it still fails), deviation_plants (the plants the deviation is
+    declared for; default all), plants (the plants it scores; default all:
     a ``grasp.held`` check needs a plant with physics), and either a bound or equality (op, value) or
     a band (approx with rel or abs, or band = [lo, hi])."""
     _check_table(d, where, CHECK_KEYS, ("metric",))

@@ -316,8 +316,13 @@ def evaluate_checks(checks: list, metrics: dict) -> list[dict]:
                     "value": v, "bound": bound, "op": op,
                     "band": None if band is None else [band[0] * scale, band[1] * scale],
                     "unit": unit, "margin": margin, "pass": bool(ok),
-                    **({"deviation": c["deviation"]} if "deviation" in c else {})})
+                    **({"deviation": c["deviation"]} if _declared(c, plant) else {})})
     return out
+
+
+def _declared(check: dict, plant: str | None) -> bool:
+    """Whether the check's ``deviation`` applies on this plant (``deviation_plants``)."""
+    return "deviation" in check and (plant is None or plant in check.get("deviation_plants", [plant]))
 
 
 def on_truth(checks: list, metrics: dict) -> list:
