@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import tempfile
 import warnings
 from pathlib import Path
@@ -51,7 +50,7 @@ from ..hardware.bytemap import (
 from ..measurement import Measurement
 from ..model.hand import HandModel
 from .perturb import Distribution
-from .trials import Trial, draw_trial
+from .trials import Trial, draw_trial, finite_number
 
 #: the check every MuJoCo trial adds first (metrics.held_check): the ball stays grasped
 HELD = {"metric": "grasp.held", "thesis": "the ball stays grasped", "op": "==", "value": 1.0,
@@ -193,7 +192,7 @@ def run_mujoco_trial(config: dict, built: Built, trial: Trial,
                          "pass": bool(held is not None and held["pass"] and completed)}}
     names = {hname: hname}
     for c, j, r in zip(config.get("checks", []), judged, checks, strict=True):
-        out[c["metric"]] = {"value": _num(r["value"]), "pass": bool(r["pass"] and completed)}
+        out[c["metric"]] = {"value": finite_number(r["value"]), "pass": bool(r["pass"] and completed)}
         names[c["metric"]] = j["metric"]
     g: dict[str, Any] = metrics["grasp"] if isinstance(metrics.get("grasp"), dict) else {}
     return {"trial": trial.index, "features": trial.features, "completed": completed,
@@ -240,15 +239,7 @@ def _truth_error(g: dict[str, Any]) -> float | None:
     object task's settle time (the plant's ``grasp.truth.<task>.max_err_after_settle``), or
     None."""
     for figs in (g.get("truth") or {}).values() if g else ():
-        v = _num(figs.get("max_err_after_settle"))
+        v = finite_number(figs.get("max_err_after_settle"))
         if v is not None:
             return v
     return None
-
-
-def _num(v: Any) -> float | None:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None

@@ -270,14 +270,15 @@ def run_chunk(config: dict, dists: dict[str, Distribution], seed: int, start: in
             "features": tr.features,
             "completed": bool(result.completed[j]),
             "error": result.error[j],
-            "checks": {c["metric"]: {"value": _num(c["value"]), "pass": bool(c["pass"])}
+            "checks": {c["metric"]: {"value": finite_number(c["value"]), "pass": bool(c["pass"])}
                        for c in s["checks"]},
             "truth": _truth_error(built, result, j),
         })
     return {"start": start, "stop": stop, "trials": rows}
 
 
-def _num(v: Any) -> float | None:
+def finite_number(v: Any) -> float | None:
+    """``v`` as a float when it is a finite number, else None (a study row's value)."""
     try:
         x = float(v)
     except (TypeError, ValueError):

@@ -4,7 +4,7 @@ and the low-level drive the grasp acquisition uses (package docs; docs/physics.m
 from __future__ import annotations
 
 import time as _time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import mujoco
@@ -230,6 +230,15 @@ class MujocoPlant:
             self.stopped &= ~(lim > self.force_limit)
         self.force_bytes, self.force_limit = b, lim
 
+    def _object_contacts(self) -> Iterator[tuple[int, Any, int]]:
+        """(index, contact, the other geom) of each touching contact with the object."""
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self._ball_geom in (g1, g2) and c.dist <= 0:
+                yield i, c, (g2 if g1 == self._ball_geom else g1)
+
     def _scan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
         """One pass over the contacts: per pad (normal, tangential) force and count, the
         number of ball contacts, and per finger (all its geoms) the force on the object
@@ -242,13 +251,9 @@ class MujocoPlant:
         if self.ball is None:
             return fn, ft, npad, ncon, F, fnt
         f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._ball_geom not in (g1, g2) or c.dist > 0:
-                continue
+        for i, c, other in self._object_contacts():
             ncon += 1
-            other = g2 if g1 == self._ball_geom else g1
+            g2 = int(c.geom2)
             kf = self._finger_geom.get(other)
             k = self._pad.get(other)
             if kf is None and k is None:
@@ -274,12 +279,9 @@ class MujocoPlant:
         P, N, w = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
         if self.ball is not None:
             f6 = np.zeros(6)
-            for i in range(d.ncon):
-                c = d.contact[i]
-                g1, g2 = int(c.geom1), int(c.geom2)
-                if self._ball_geom not in (g1, g2) or c.dist > 0:
-                    continue
-                kf = self._finger_geom.get(g2 if g1 == self._ball_geom else g1)
+            for i, c, other in self._object_contacts():
+                g2 = int(c.geom2)
+                kf = self._finger_geom.get(other)
                 if kf is None:
                     continue
                 mujoco.mj_contactForce(m, d, i, f6)
