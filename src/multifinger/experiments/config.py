@@ -41,8 +41,8 @@ EXPERIMENTS = (
     "hand12-recorded",
     "finger-tracking-recorded",
 )
-#: what ``reproduce`` runs by default: the thesis's own experiments (finger-tracking-recorded
-#: predicts a recorded hardware run instead; ``multifinger reproduce --only`` names it)
+#: the thesis's own experiments (``reproduce`` runs all of EXPERIMENTS: these and
+#: finger-tracking-recorded, which predicts the author's recorded hardware run)
 THESIS_EXPERIMENTS = tuple(n for n in EXPERIMENTS if n != "finger-tracking-recorded")
 #: experiments beyond the thesis's, run by name and listed, not reproduced: the grip-force
 #: experiment needs the MuJoCo plant (docs/force.md)
