@@ -9,6 +9,7 @@ and ends with :meth:`~MujocoPlant.begin_experiment`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -49,24 +50,21 @@ def closing_direction(g: np.ndarray) -> np.ndarray:
     return np.abs(g) if g.size == 1 else g
 
 
-def back_off(hand: HandModel, theta_a0: np.ndarray, private: list[np.ndarray], c: np.ndarray,
-             clearance: float) -> np.ndarray:
-    """θ_a0 with each finger's private motors opened (≈ 0.5 mm of tip travel per step) until
-    its tip and distal segment are ``clearance`` m from the ball centre c."""
+def _back_off(hand: HandModel, theta_a0: np.ndarray, private: list[np.ndarray], c: np.ndarray,
+              clear_of: Callable[[Any, int], float], clearance: float) -> np.ndarray:
+    """θ_a0 with each finger's private motors opened (≈ 0.5 mm of tip travel per step, away
+    from the object's centre c) until ``clear_of(cfg, k)`` ≥ ``clearance``."""
     ta = theta_a0.copy()
     for k, mot in enumerate(private):
         if mot.size == 0:
             continue
         for _ in range(200):
             cfg = hand.configuration(ta.copy(), policy="clip")
-            p = cfg.fingertip_positions[k]
-            dist = float(np.linalg.norm(p - c))
-            pts = cfg.finger_points[k]  # the pad's inner line is the distal segment
-            clear = min(segment_distance(c, a, b) for a, b in zip(pts[-2:-1], pts[-1:], strict=False))
-            if min(dist, clear) >= clearance:
+            if clear_of(cfg, k) >= clearance:
                 break
+            p = cfg.fingertip_positions[k]
             JP = cfg.J_F[k][:3][:, mot]
-            g = closing_direction(JP.T @ ((c - p) / max(dist, 1e-9)))  # in motor space
+            g = closing_direction(JP.T @ ((c - p) / max(float(np.linalg.norm(c - p)), 1e-9)))  # motor space
             if np.linalg.norm(g) < 1e-12:
                 break
             g = g / np.linalg.norm(g)
@@ -75,29 +73,26 @@ def back_off(hand: HandModel, theta_a0: np.ndarray, private: list[np.ndarray], c
     return ta
 
 
+def back_off(hand: HandModel, theta_a0: np.ndarray, private: list[np.ndarray], c: np.ndarray,
+             clearance: float) -> np.ndarray:
+    """θ_a0 with each finger's private motors opened until its tip and distal segment are
+    ``clearance`` m from the ball centre c."""
+    def clear_of(cfg, k: int) -> float:
+        pts = cfg.finger_points[k]  # the pad's inner line is the distal segment
+        return min(float(np.linalg.norm(cfg.fingertip_positions[k] - c)),
+                   min(segment_distance(c, a, b) for a, b in zip(pts[-2:-1], pts[-1:], strict=False)))
+    return _back_off(hand, theta_a0, private, c, clear_of, clearance)
+
+
 def back_off_shape(hand: HandModel, theta_a0: np.ndarray, private: list[np.ndarray],
                    shape: ObjectShape, c: np.ndarray, R: np.ndarray, clearance: float) -> np.ndarray:
     """:func:`back_off` for a cylinder or box: until the tip and the distal segment are
     ``clearance`` m from the object's surface (its signed distance)."""
-    ta = theta_a0.copy()
-    for k, mot in enumerate(private):
-        if mot.size == 0:
-            continue
-        for _ in range(200):
-            cfg = hand.configuration(ta.copy(), policy="clip")
-            p = cfg.fingertip_positions[k]
-            pts = cfg.finger_points[k]
-            gap = min(float(object_gap(shape, c, R, p)), segment_gap(shape, c, R, pts[-2], pts[-1]))
-            if gap >= clearance:
-                break
-            JP = cfg.J_F[k][:3][:, mot]
-            g = closing_direction(JP.T @ ((c - p) / max(float(np.linalg.norm(c - p)), 1e-9)))
-            if np.linalg.norm(g) < 1e-12:
-                break
-            g = g / np.linalg.norm(g)
-            step = 5e-4 / max(float(np.linalg.norm(JP @ g)), 1e-3)
-            ta[mot] = np.clip(ta[mot] - step * g, hand.motor_lower[mot], hand.motor_upper[mot])
-    return ta
+    def clear_of(cfg, k: int) -> float:
+        pts = cfg.finger_points[k]
+        return min(float(object_gap(shape, c, R, cfg.fingertip_positions[k])),
+                   segment_gap(shape, c, R, pts[-2], pts[-1]))
+    return _back_off(hand, theta_a0, private, c, clear_of, clearance)
 
 
 def acquire(plant: MujocoPlant) -> None:
