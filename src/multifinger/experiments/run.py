@@ -21,6 +21,12 @@ _jsonable = jsonable  # the name this module used
 PROVENANCE_KEYS = ("plant", "camera", "noise", "seed", "version")
 
 
+def _write_failed(out: Path, exc: BaseException, prov: dict) -> None:
+    """metrics.json of a run that failed before its loop: what was asked and why it did not run."""
+    (out / "metrics.json").write_text(json.dumps(
+        {"completed": False, "error": f"{type(exc).__name__}: {exc}", "steps": 0, **prov}, indent=2))
+
+
 def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str = "kinematic",
                    camera: str | None = None, plant_options: dict | None = None,
                    progress: bool | None = None, plots: bool = True, *, fmt: str = "png",
@@ -48,9 +54,7 @@ def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str =
         try:
             res = run_identification(config, out, plots=plots, provenance=prov, fmt=fmt)
         except Exception as exc:
-            (out / "metrics.json").write_text(json.dumps(
-                {"completed": False, "error": f"{type(exc).__name__}: {exc}", "steps": 0, **prov},
-                indent=2))
+            _write_failed(out, exc, prov)
             raise
         if report:
             _write_report(out)
@@ -61,9 +65,7 @@ def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str =
         try:
             res = run_recorded(config, out, plant=plant, progress=progress, plots=plots)
         except Exception as exc:
-            (out / "metrics.json").write_text(json.dumps(
-                {"completed": False, "error": f"{type(exc).__name__}: {exc}", "steps": 0, **prov},
-                indent=2))
+            _write_failed(out, exc, prov)
             raise
         res.metrics.update(prov)
         (out / "metrics.json").write_text(json.dumps(_jsonable(res.metrics), indent=2))
@@ -74,9 +76,7 @@ def run_experiment(name_or_config, out: str | Path, overrides=None, plant: str =
         built = build_experiment(config)
         p = make_plant(built, plant, camera, plant_options)
     except Exception as exc:  # the folder still says what was asked and why it did not run
-        (out / "metrics.json").write_text(json.dumps(
-            {"completed": False, "error": f"{type(exc).__name__}: {exc}", "steps": 0, **prov},
-            indent=2))
+        _write_failed(out, exc, prov)
         raise
     prov = provenance(config, plant, camera, p)
     sc = config.get("solver", {})
