@@ -117,8 +117,11 @@ class HandModel:
         if type(theta_a) is np.ndarray and theta_a.shape == (self.n_m,) and theta_a.dtype == np.float64 \
                 and policy in (None, "error", "clip"):
             tl = theta_a.tolist()
-            if all(lo <= x <= hi for lo, x, hi in zip(self._lo_tol, tl, self._hi_tol, strict=True)):
-                return theta_a.copy(), tl  # finite and in range (NaN fails the comparisons)
+            for lo, x, hi in zip(self._lo_tol, tl, self._hi_tol, strict=True):  # (no generator frame)
+                if not lo <= x <= hi:  # out of range, or NaN (which fails the comparisons)
+                    break
+            else:
+                return theta_a.copy(), tl  # finite and in range
         ta = self._check_slow(theta_a, policy)
         return ta, ta.tolist()
 
@@ -320,6 +323,9 @@ class HandKernel:
         self.n_q = nq
         args = ["ta", "th", "jc", "q"] if parametric else ["ta", "th", "jc"]
         self.scalar = tape.compile("hand_kernel", args, varying)
+        # every output in layout order, the constant ones as literals: one Configuration's
+        # buffer in one pass (np.fromiter), without a scatter into the template
+        self.scalar_full = tape.compile("hand_kernel", args, out)
         self.batch = tape.compile("hand_kernel", args, varying, batch=True)
         self.source: str = self.scalar.source
 
@@ -353,14 +359,13 @@ class Configuration:
                     t, j = con.evaluate_values(tl)
                     th += t
                     jc += j
-        self._v = K.scalar(tl, th, jc)
+        self._v = K.scalar_full(tl, th, jc)
 
     @lazy_property
     def _buf(self) -> np.ndarray:
         """Every output of the kernel in one read-only array (the attributes are views)."""
         K = self.model.kernel
-        b = K.template.copy()
-        b[K.var_index] = self._v
+        b = np.fromiter(self._v, float, K.size)
         b.setflags(write=False)
         return b
 
