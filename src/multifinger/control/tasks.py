@@ -269,31 +269,67 @@ class GraspOdometry:
         self.grasp = estimate.grasp  # this run's grasp (R_po rotates with track_orientation)
         self._cfg = cfg  # last observed configuration
         self._p = self.grasp.object_position(cfg.fingertip_positions)  # p_o estimate at it
-        self._J = self.grasp.J_o(cfg)  # J_o at it (checks the grasp against the hand)
+        self._J: np.ndarray | None = self.grasp.J_o(cfg)  # J_o at it (checks the grasp against the hand)
+        self._Jp = self._J[:3]  # its position rows J_Po (the trapezoid's and the object task's)
         self._G = self.grasp.G_o  # G_o of this run's grasp (J_o = G_o J_h, 2.29)
+        # with R_po fixed a step needs only J_Po = G_Po J_h; the whole J_o is made on demand
+        self._G_P = None if estimate.track_orientation else np.ascontiguousarray(self._G[:3])
 
     def _observe(self, cfg: Configuration) -> None:
         if self._cfg is cfg:
             return
         d = cfg.theta_a - self._cfg.theta_a
-        J0 = self._J
+        if self._G_P is not None:  # R_po fixed (the thesis's R_po ≈ I)
+            J1p = self._G_P @ cfg.J_h
+            self._p = self._p + 0.5 * (self._Jp + J1p) @ d
+            self._cfg, self._Jp, self._J = cfg, J1p, None
+            return
+        J0 = self._J_full()
         J1 = self._G @ cfg.J_h
-        if self.estimate.track_orientation and np.any(d):
+        if np.any(d):
             w = 0.5 * (J0[3:] + J1[3:]) @ d
             self.grasp = self.grasp.with_rotation(integrate_rotation(self.grasp.R_po, w, 1.0))
             self._G = self.grasp.G_o
             J1 = self._G @ cfg.J_h
         self._p = self._p + 0.5 * (J0[:3] + J1[:3]) @ d
-        self._cfg, self._J = cfg, J1
+        self._cfg, self._J, self._Jp = cfg, J1, J1[:3]
+
+    @property
+    def G_P(self) -> np.ndarray | None:
+        """G_Po, the position rows of G_o, when a step needs only them (R_po fixed and p_o
+        integrated: ``p_o += ½(J_Po⁻ + J_Po) Δθ_a``), else None."""
+        return self._G_P if self.estimate.mode == "odometry" else None
+
+    @property
+    def last(self) -> tuple[Configuration, np.ndarray, np.ndarray]:
+        """(the last observed configuration, J_Po and p_o at it)."""
+        return self._cfg, self._Jp, self._p
+
+    def advance(self, cfg: Configuration, J_Po: np.ndarray, p_o: np.ndarray) -> None:
+        """Take (J_Po, p_o) at ``cfg`` as computed by a compiled step from :attr:`last`
+        (R_po fixed: :attr:`G_P`), as ``J_Po(cfg)`` would have computed them."""
+        if self._G_P is None:
+            raise ValueError("advance: this odometry tracks R_po; it advances itself")
+        self._cfg, self._Jp, self._p, self._J = cfg, J_Po, p_o, None
+
+    def _J_full(self) -> np.ndarray:
+        """J_o at the last observed configuration (its position rows exactly ``_Jp``)."""
+        J = self._J
+        if J is None:
+            J = self._G @ self._cfg.J_h
+            J[:3] = self._Jp  # the rows the step used, to the last bit
+            self._J = J
+        return J
 
     def J_o(self, cfg: Configuration) -> np.ndarray:
         """J_o at ``cfg`` (advancing the estimate to it) (2.29)."""
         self._observe(cfg)
-        return self._J
+        return self._J_full()
 
     def J_Po(self, cfg: Configuration) -> np.ndarray:
         """The position rows J_Po of J_o (3.30)."""
-        return self.J_o(cfg)[:3]
+        self._observe(cfg)
+        return self._Jp
 
     def p_o(self, cfg: Configuration) -> np.ndarray:
         """Estimated object position at ``cfg`` (palm frame, m)."""
@@ -309,7 +345,7 @@ class GraspOdometry:
         ``out`` if given."""
         self._observe(cfg)
         Jo, po = (None, None) if out is None else out
-        J = self._J.take(rows, axis=0, out=Jo)
+        J = self._Jp.take(rows, axis=0, out=Jo)
         p = self.grasp.object_position(cfg.fingertip_positions) if self.estimate.mode == "fingertips" \
             else self._p
         return J, p.take(rows, out=po)
