@@ -15,10 +15,14 @@ the other nine experiments' objects; ``--no-freeze`` leaves them in):
 * ``fk_us``  — ``hand.configuration(θ_a)`` with the fingertip poses and the three finger
   Jacobians J_f^k made (FK + J_f + J_h, constraints included), against ``rtb_us``, RTB's
   ``ETS.jacob0`` on the three fingers.  Target (issue 12): ``fk_ratio`` = fk / rtb ≤ 1.
-* ``<experiment>_us`` — one whole control step of each closed-loop experiment:
-  Configuration, tasks, stacking and the solve (``solver.build`` + ``solve_stacked``).
-  ``ratio`` = object-tracking step / rtb (target ≤ 2).  The ratios are always those of
-  this run: both sides are timed in the same rounds.
+* ``<experiment>_us`` — one whole control step of each closed-loop experiment, as the
+  loop takes it: Configuration, tasks, stacking and the solve (``solver.step``: the
+  compiled step of ``control/compiled_step.py`` for a plan of relative and object rows —
+  object-tracking — when numba is installed, else ``build`` + ``solve_stacked``).
+  ``ratio`` = object-tracking step / rtb (target ≤ 2).  ``object-tracking-numpy_us`` is
+  the same step on the NumPy path alone (``numpy_ratio`` its ratio to RTB), the baseline
+  the compiled step is measured against.  The ratios are always those of this run: every
+  side is timed in the same rounds.
 
 Last printed line: one JSON object of the figures (and the 1-minute load average).
 
@@ -38,6 +42,7 @@ from collections.abc import Callable
 import numpy as np
 
 from multifinger.control.solver import build, solve_stacked
+from multifinger.control.solver import step as control_step
 from multifinger.control.state import RunState
 from multifinger.experiments.runner import EXPERIMENTS, build_experiment, load_config, make_plant
 
@@ -75,9 +80,26 @@ def step_fn(name: str):
 
     def step():
         c = hand.configuration(meas.theta_a, policy="clip")
-        return solve_stacked(build(b.tasks, c, meas, 0.0, state), limits=lim).u
+        return control_step(b.tasks, c, meas, 0.0, state, limits=lim)[1].u
 
     return step, meas.theta_a
+
+
+def numpy_step_fn(name: str):
+    """The same step on the NumPy path alone (``build`` + ``solve_stacked``), what
+    ``solver.step`` does without numba or for a plan the compiled step does not take."""
+    b = build_experiment(load_config(name))
+    plant = make_plant(b)
+    meas = plant.read()
+    hand = b.hand
+    state = RunState.start(b.tasks, hand.configuration(meas.theta_a), meas)
+    lim = hand.motor_speed_max
+
+    def step():
+        c = hand.configuration(meas.theta_a, policy="clip")
+        return solve_stacked(build(b.tasks, c, meas, 0.0, state), limits=lim).u
+
+    return step
 
 
 def fk_fn(theta_a):
@@ -144,6 +166,7 @@ def main() -> None:
         fns[f"{name}_us"] = fn
         if name == "object-tracking":
             theta_obj = th
+    fns["object-tracking-numpy_us"] = numpy_step_fn("object-tracking")
     fns["fk_us"] = fk_fn(theta_obj)
     try:
         fns["rtb_us"] = rtb_fn(theta_obj)
@@ -159,11 +182,14 @@ def main() -> None:
         print(f"{name:<16} step {best[f'{name}_us']:8.1f} µs")
     ours = best["object-tracking_us"]
     figures["ours_us"] = round(ours, 2)
+    print(f"object-tracking  step {best['object-tracking-numpy_us']:8.1f} µs on the NumPy path alone "
+          f"({best['object-tracking-numpy_us'] / ours:.2f}× the compiled step)")
     print(f"FK + three finger Jacobians (ours) {best['fk_us']:8.1f} µs")
     if "rtb_us" in best:
         rtb = best["rtb_us"]
         figures["fk_ratio"] = round(best["fk_us"] / rtb, 3)
         figures["ratio"] = round(ours / rtb, 3)
+        figures["numpy_ratio"] = round(best["object-tracking-numpy_us"] / rtb, 3)
         print(f"RTB three jacob0 calls             {rtb:8.1f} µs")
         print(f"FK / RTB = {best['fk_us'] / rtb:.2f} (target ≤ 1); object step / RTB = {ours / rtb:.2f} (target ≤ 2)")
     else:

@@ -24,7 +24,7 @@ from .breakpoints import hold_exact, motor_breakpoints
 from .deadband import RANK_LOSS_POLICIES, Crossing, handle_rank_loss
 from .log import CsvLog, Log, read_log
 from .references import Reference
-from .solver import Damping, build, check_rank, solve_stacked
+from .solver import Damping, check_rank, step, warm_up
 from .state import RunState, check_reference_names
 from .tasks import Task
 
@@ -138,6 +138,9 @@ def run(plant: Any, tasks: Sequence[Task[Any]], references: Mapping[str, Referen
     check_reference_names(tasks, references)
     if not isinstance(log, CsvLog):
         log = CsvLog(log) if log is not None else None
+    hand = getattr(plant, "hand", None) or getattr(plant, "model", None)
+    if hand is not None:  # the compiled step made ready before the first measurement
+        warm_up(tasks, hand.n_m, hand.n)
     meas = plant.read()
     bar = Progress(n_steps, label, progress)
     steps = 0
@@ -159,9 +162,8 @@ def run(plant: Any, tasks: Sequence[Task[Any]], references: Mapping[str, Referen
             t = meas.t - t0
             if not np.all(np.isfinite(meas.theta_a)):
                 raise ValueError(f"measurement theta_a contains NaN/inf at t={t:.3f}: {meas.theta_a}")
-            st = build(tasks, cfg, meas, t, state)
+            st, sol = step(tasks, cfg, meas, t, state, damping=damping, limits=lim, method=method)
             state.count_dropouts(st)
-            sol = solve_stacked(st, damping=damping, limits=lim, method=method)
             u = sol.u
             stop: RankDeficientError | None = None
             if sol.rank < st.J_s.shape[0]:  # rank lost during the run: never a silent stall

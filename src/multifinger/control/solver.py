@@ -132,6 +132,7 @@ class _Plan:
                 x.vr = None
         self.diag = (np.concatenate([x.diag for x in self.rows]) if self.rows and
                      all(x.diag is not None for x in self.rows) else None)
+        self.linear: _Linear | None | bool = False  # False: not looked at yet (see step)
 
     @classmethod
     def of(cls, tasks: Sequence[Task[Any]], run: RunState) -> _Plan:
@@ -205,6 +206,135 @@ def build(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: 
     states = dict(zip(plan.names, map(xi_s.__getitem__, plan.sls), strict=True))
     targets = dict(zip(plan.names, map(xd_s.__getitem__, plan.sls), strict=True))
     return Stacked(J_s, err, ff, rhs, list(plan.labels), dict(plan.slices), states, targets, held_by)
+
+
+_COMPILED: Any = None  # control.compiled_step once imported; None: not tried, False: no numba
+
+
+def _compiled() -> Any:
+    global _COMPILED
+    if _COMPILED is None:
+        try:
+            from . import compiled_step
+        except ImportError:  # numba not installed (extra [fast]): the NumPy path
+            _COMPILED = False
+        else:
+            _COMPILED = compiled_step
+    return _COMPILED
+
+
+def warm_up(tasks: Sequence[Task[Any]], n_m: int, n_fingers: int) -> None:
+    """Make the compiled step ready before a run starts its clock, if ``tasks`` can take
+    it (relative and object tasks only) and numba is installed: nothing otherwise."""
+    from .tasks import ObjectTask, RelativeTask
+
+    if tasks and all(type(t) in (ObjectTask, RelativeTask) for t in tasks) and _compiled():
+        _COMPILED.warm_up(n_m, n_fingers)
+
+
+class _Linear:
+    """A plan whose tasks all read their rows straight from the configuration (relative
+    rows, object rows of an odometry with R_po fixed) with a diagonal Λ, as the compiled
+    step (:mod:`~multifinger.control.compiled_step`) takes it: per row of J_s its source
+    (0: J_Po/p_o, 1: J_r/p_r) and row, the odometry and its G_Po."""
+
+    def __init__(self, plan: _Plan, odometry: Any, cfg: Configuration):
+        self.plan, self.odometry = plan, odometry
+        src, idx = [], []
+        for x in plan.rows:
+            src += [0 if x.kind == "object" else 1] * len(x.index)
+            idx += x.index.tolist()
+        self.src = np.array(src, dtype=np.intp)
+        self.idx = np.array(idx, dtype=np.intp)
+        n, nh = cfg.model.n_m, cfg.J_h.shape[0]
+        self.G_P = odometry.G_P if odometry is not None else np.zeros((3, nh))
+        self.J0, self.p0 = np.zeros((3, n)), np.zeros(3)  # (no object rows: unused)
+        self.no_limits = np.ones(n)
+        self.n = n
+
+    @staticmethod
+    def of(plan: _Plan, cfg: Configuration) -> _Linear | None:
+        """The linear form of ``plan``, or None if it has none (or numba is missing)."""
+        if plan.diag is None or not plan.rows or not _compiled():
+            return None
+        odometries = set()
+        for x in plan.rows:
+            if x.kind == "object":
+                odometries.add(x.ts.memory)
+            elif x.kind != "relative":
+                return None
+        if len(odometries) > 1:
+            return None
+        odometry = odometries.pop() if odometries else None
+        if odometry is not None and odometry.G_P is None:  # R_po tracked, or p_o from the tips
+            return None
+        if cfg.J_h.shape[0] != 6 * cfg.model.n:
+            return None
+        return _Linear(plan, odometry, cfg)
+
+    def step(self, cfg: Configuration, t: float, mu: float, limits: np.ndarray | None
+             ) -> tuple[Stacked, Solution] | None:
+        """The step at (cfg, t), or None if the compiled kernel leaves it to the NumPy path
+        (nothing is changed then)."""
+        plan = self.plan
+        xd, ff = plan.xd0.copy(), plan.ff0.copy()
+        for x in plan.rows:
+            if x.vr is not None:
+                xd[x.sl], ff[x.sl] = x.vr(t)
+        odo = self.odometry
+        if odo is not None:
+            last, J0, p0 = odo.last
+            prev = last.theta_a
+        else:
+            last, J0, p0, prev = cfg, self.J0, self.p0, cfg.theta_a
+        if limits is None:
+            lim, use = self.no_limits, False
+        elif type(limits) is np.ndarray and limits.shape == (self.n,) and limits.dtype == np.float64:
+            lim, use = limits, True
+        else:
+            lim, use = np.ascontiguousarray(np.broadcast_to(np.asarray(limits, dtype=float),
+                                                            (self.n,))), True
+        (status, J, xi, err, rhs, u, s, rank, cond, sat, scale, J1p, p1) = _COMPILED.linear_step(
+            cfg.J_h, cfg.J_r, cfg.p_r, cfg.theta_a, prev, J0, p0, self.G_P, self.src, self.idx,
+            xd, ff, plan.diag, mu, lim, use)
+        if status:
+            return None
+        if odo is not None and last is not cfg:
+            odo.advance(cfg, J1p, p1)
+        states, targets = {}, {}
+        for name, sl in zip(plan.names, plan.sls, strict=True):
+            states[name] = xi[sl]
+            targets[name] = xd[sl]
+        st = Stacked(J, err, ff, rhs, list(plan.labels), dict(plan.slices), states, targets,
+                     dict(plan.held0))
+        return st, Solution(u, rank, s, cond, sat, scale, mu)
+
+
+def step(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: float,
+         state: RunState | None = None, *, damping: Damping = 0.0,
+         limits: np.ndarray | None = None, method: str = "pinv") -> tuple[Stacked, Solution]:
+    """One control step: :func:`build` then :func:`solve_stacked` with these options, as
+    (Stacked, Solution).
+
+    A plan of relative and object rows with a diagonal Λ, solved by the pseudo-inverse with
+    a fixed damping, is done by one compiled call when numba is installed
+    (:mod:`~multifinger.control.compiled_step`: the same step to ≈ 1e-15 relative; the
+    singular values by Jacobi rotations instead of LAPACK's); any other step, and any step
+    the kernel cannot decide (NaN/inf, a zero speed limit), by the NumPy path."""
+    run = state if state is not None else RunState.start(tasks, cfg, meas)
+    if method == "pinv" and (type(damping) is float or type(damping) is int) and \
+            0.0 <= damping < math.inf:
+        plan = _Plan.of(tasks, run)
+        lin = plan.linear
+        if lin is False:
+            lin = plan.linear = _Linear.of(plan, cfg)
+        if lin is not None:
+            assert isinstance(lin, _Linear)
+            got = lin.step(cfg, t, float(damping), limits)
+            if got is not None:
+                return got
+    st = build(tasks, cfg, meas, t, run)
+    return st, solve_stacked(st, damping=damping, limits=limits, method=method)
 
 
 def check_rank(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: float = 0.0,
@@ -408,5 +538,4 @@ def solve(tasks: Sequence[Task[Any]], cfg: Configuration, meas: Measurement, t: 
           damping: Damping = 0.0, limits: np.ndarray | None = None,
           state: RunState | None = None, method: str = "pinv") -> np.ndarray:
     """u for the stacked tasks at (cfg, meas, t) (3.21); ``state`` as for :func:`build`."""
-    return solve_stacked(build(tasks, cfg, meas, t, state), damping=damping, limits=limits,
-                         method=method).u
+    return step(tasks, cfg, meas, t, state, damping=damping, limits=limits, method=method)[1].u
