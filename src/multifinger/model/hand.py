@@ -318,14 +318,12 @@ class HandKernel:
         self.template.setflags(write=False)
         varying = [o for o in out if o.c is None]
         self.var_index = np.array([i for i, o in enumerate(out) if o.c is None], dtype=int)
+        self.n_var = len(varying)
         self.slot = np.full(len(out), -1)
         self.slot[self.var_index] = np.arange(len(varying))
         self.n_q = nq
         args = ["ta", "th", "jc", "q"] if parametric else ["ta", "th", "jc"]
         self.scalar = tape.compile("hand_kernel", args, varying)
-        # every output in layout order, the constant ones as literals: one Configuration's
-        # buffer in one pass (np.fromiter), without a scatter into the template
-        self.scalar_full = tape.compile("hand_kernel", args, out)
         self.batch = tape.compile("hand_kernel", args, varying, batch=True)
         self.source: str = self.scalar.source
 
@@ -359,13 +357,14 @@ class Configuration:
                     t, j = con.evaluate_values(tl)
                     th += t
                     jc += j
-        self._v = K.scalar_full(tl, th, jc)
+        self._v = K.scalar(tl, th, jc)
 
     @lazy_property
     def _buf(self) -> np.ndarray:
         """Every output of the kernel in one read-only array (the attributes are views)."""
         K = self.model.kernel
-        b = np.fromiter(self._v, float, K.size)
+        b = K.template.copy()
+        b[K.var_index] = np.fromiter(self._v, float, K.n_var)  # (no tuple-to-array pass)
         b.setflags(write=False)
         return b
 
