@@ -19,11 +19,11 @@ on its own).  Here they are one call:
 
 The oracle is the NumPy path (``build`` + ``solve_stacked``): ``tests/test_compiled_step.py``
 holds every output of a step to it (1e-12) and the singular values to LAPACK's.  A step the
-kernel cannot decide — a NaN/inf, a wide-open rank question, a zero speed limit — reports
-so and is done by the NumPy path, as is any plan that is not linear or a solver option it
-does not do (``method="basic"``, adaptive or error-dependent damping).
+kernel cannot decide — a NaN/inf, Jacobi rotations that do not converge, a zero or NaN
+speed limit — reports so and is done by the NumPy path, as is any plan that is not linear
+or a solver option it does not do (``method="basic"``, adaptive or error-dependent damping).
 
-Imported only when numba is installed (:func:`available`); compiled on first use and cached
+Imported only when numba is installed (``solver._compiled``); compiled on first use and cached
 (numba's cache, next to this file or in the user's cache directory).
 """
 
